@@ -1,0 +1,28 @@
+# fourcnet: the two commands. `make demo` runs a default trial; `make test` runs the checks.
+# Both create .venv on first use. The CPU build of PyTorch is installed first, so the
+# package's torch range is already satisfied and pip never pulls a CUDA build.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.fourcnet-installed
+TORCH ?= torch==2.13.0
+
+.PHONY: demo test install lint clean
+
+demo: $(STAMP)
+	$(VENV)/bin/fourcnet run
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/pytest
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml Makefile
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet '$(TORCH)'
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+clean:
+	rm -rf $(VENV) runs/out

@@ -1,0 +1,159 @@
+"""The team simulation loop: physics at 500 Hz, LiDAR + mapping + energy + comms at 10 Hz.
+
+`TeamSim` owns the world and everything a robot senses and spends; it knows nothing about
+planning. A trial (``testbed.trial``) drives it with commands from per-robot policies.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from testbed.comms import Comms, CommsConfig
+from testbed.config import check_range
+from testbed.energy import EnergyConfig, EnergyMeter
+from testbed.lidar import ScanFrame
+from testbed.mapping import MappingConfig, RobotMap
+from testbed.terrain import Terrain
+from testbed.world import World, WorldConfig
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything physical about a trial: world, sensing, mapping, energy, radio."""
+
+    control_rate: float = 10.0
+    """Control, scan and mapping rate in Hz (physics runs at 1 / world.timestep)."""
+    world: WorldConfig = WorldConfig()
+    """The MuJoCo world."""
+    mapping: MappingConfig = MappingConfig()
+    """The SLAM stand-in."""
+    energy: EnergyConfig = EnergyConfig()
+    """Eq. 1 energy model."""
+    comms: CommsConfig = CommsConfig()
+    """Trajectory exchange (range, CSP)."""
+
+    def __post_init__(self) -> None:
+        check_range(type(self).__name__, "control_rate", self.control_rate, 0.1, 100.0)
+
+    @property
+    def lidar_range(self) -> float:
+        """Return the sensing range s in metres."""
+        return self.world.lidar.range_max
+
+    @property
+    def substeps(self) -> int:
+        """Return physics steps per control tick."""
+        return max(1, int(round(1.0 / (self.control_rate * self.world.timestep))))
+
+
+@dataclass
+class Timers:
+    """Wall-clock seconds spent per stage, for benchmarks and trial summaries."""
+
+    physics: float = 0.0
+    sensing: float = 0.0
+    comms: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)
+
+    def add(self, key: str, dt: float) -> None:
+        """Accumulate ``dt`` seconds under ``key``."""
+        if key in ("physics", "sensing", "comms"):
+            setattr(self, key, getattr(self, key) + dt)
+        else:
+            self.extra[key] = self.extra.get(key, 0.0) + dt
+
+    def as_dict(self) -> dict[str, float]:
+        """Return all stage times in seconds."""
+        return {"physics": self.physics, "sensing": self.sensing, "comms": self.comms, **self.extra}
+
+
+class TeamSim:
+    """N robots in one MuJoCo world, each with its own map, energy meter and radio inbox."""
+
+    def __init__(
+        self,
+        terrain: Terrain,
+        starts: list[tuple[float, float, float]],
+        cfg: SimConfig,
+        budgets: list[float],
+        seed: int,
+    ) -> None:
+        if len(budgets) != len(starts):
+            raise ValueError(f"{len(budgets)} budgets for {len(starts)} robots")
+        self.cfg = cfg
+        self.terrain = terrain
+        ss = np.random.SeedSequence([seed, 0x5E45])
+        children = ss.spawn(len(starts))
+        # Per robot: one stream for sensing noise, one for radio dropout.
+        streams = [c.spawn(2) for c in children]
+        self.sense_rngs = [np.random.default_rng(s[0]) for s in streams]
+        comms_rngs = [np.random.default_rng(s[1]) for s in streams]
+        self.world = World(terrain, starts, cfg.world)
+        n = self.world.n_robots
+        self.maps = [RobotMap(terrain.grid, cfg.mapping) for _ in range(n)]
+        self.energy = [
+            EnergyMeter(cfg.energy, b, self.world.pose(i)[:3]) for i, b in enumerate(budgets)
+        ]
+        self.comms = Comms(cfg.comms, terrain.grid, n, comms_rngs)
+        self.commands = np.zeros((n, 2))
+        self.contacts = np.zeros((n, 2), dtype=np.int64)  # ticks in contact: obstacle, robot
+        self.tick_count = 0
+        self.timers = Timers()
+        self.scans: list[ScanFrame] = [self.world.scan(i, self.sense_rngs[i]) for i in range(n)]
+        for i in range(n):
+            self.maps[i].integrate(self.scans[i], self.sense_rngs[i])
+            self.comms.record(i, self.world.pose(i)[:2])
+
+    @property
+    def n(self) -> int:
+        """Return the number of robots."""
+        return self.world.n_robots
+
+    @property
+    def time(self) -> float:
+        """Return simulation time in seconds."""
+        return self.world.time
+
+    def active(self) -> np.ndarray:
+        """Return a bool per robot: True while its energy budget is not spent."""
+        return np.array([not e.exhausted for e in self.energy])
+
+    def poses(self) -> np.ndarray:
+        """Return ``[n, 4]`` poses (x, y, z, yaw)."""
+        return np.array([self.world.pose(i) for i in range(self.n)])
+
+    def tick(self, commands: np.ndarray) -> None:
+        """Apply ``[n, 2]`` (v m/s, omega rad/s) commands for one control period and sense."""
+        commands = np.asarray(commands, dtype=np.float64).reshape(self.n, 2)
+        active = self.active()
+        for i in range(self.n):
+            v, w = commands[i] if active[i] else (0.0, 0.0)
+            self.commands[i] = (v, w)
+            self.world.set_command(i, v, w)
+        t0 = time.perf_counter()
+        self.world.step(self.cfg.substeps)
+        t1 = time.perf_counter()
+        self.timers.add("physics", t1 - t0)
+        poses = self.poses()
+        for i in range(self.n):
+            self.energy[i].update(poses[i, :3])
+            self.scans[i] = self.world.scan(i, self.sense_rngs[i])
+            self.maps[i].integrate(self.scans[i], self.sense_rngs[i])
+        self.contacts += self.world.contacts() > 0
+        t2 = time.perf_counter()
+        self.timers.add("sensing", t2 - t1)
+        for i in range(self.n):
+            self.comms.record(i, poses[i, :2])
+        self.comms.maybe_exchange(self.time, poses, self.active())
+        self.timers.add("comms", time.perf_counter() - t2)
+        self.tick_count += 1
+
+    def team_coverage(self) -> float:
+        """Return the share of the world observed by any robot, in [0, 1]."""
+        seen = np.zeros(self.terrain.grid.shape, dtype=bool)
+        for m in self.maps:
+            seen |= m.observed
+        return float(seen.mean())
