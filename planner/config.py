@@ -1,0 +1,171 @@
+"""Configuration of the exploration planner: energy model, utility weights, band and tracking.
+
+Every field has a docstring with its unit; `PlannerConfig.__post_init__` rejects values out of
+range with a message that names the field, so a study file with a typo fails loudly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+# Signed (alpha, beta, gamma) of Eq. 15, applied to I, T_norm and D_norm (see utility.py).
+# The paper states [4, -1, -5] in its frontier-selection paragraph (expert search) and
+# alpha = beta = gamma = 0.33 "for all experiments"; with equal magnitudes, T and D can only be
+# costs, so the 0.33 preset carries the same signs as [4, -1, -5].
+WEIGHT_PRESETS: dict[str, tuple[float, float, float]] = {
+    "paper-exploration": (0.33, -0.33, -0.33),
+    "paper-tuned": (4.0, -1.0, -5.0),
+}
+
+JACKAL_MAX_SPEED = 2.0  # m/s, Clearpath Jackal top speed
+JACKAL_MAX_YAW_RATE = 4.0  # rad/s, generous bound on a skid-steer Jackal's turn rate
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Parameters of one robot's exploration planner (frontiers, utility, A*, elastic band)."""
+
+    robot_radius: float = 0.3
+    """Obstacle inflation radius in metres: the Jackal's half-width (0.215 m) plus margin for
+    its corners (half-diagonal 0.335 m) while turning; 0 to 2."""
+
+    distance_cost: float = 1.0
+    """Energy per metre travelled, Eq. 1 ``w`` (energy units / m); > 0."""
+
+    climb_cost: float = 2.0
+    """Energy per metre climbed, Eq. 1 ``k`` (energy units / m); >= 0. Descending is free."""
+
+    weight_preset: str = "paper-exploration"
+    """Signed Eq. 15 weights (alpha, beta, gamma) on (I, T_norm, D_norm).
+
+    ``"paper-exploration"``: (0.33, -0.33, -0.33), the paper's "for all experiments" values;
+    ``"paper-tuned"``: (4, -1, -5), the paper's expert-searched values. A positive weight is a
+    reward, a negative one a cost: U = alpha * I + beta * T_norm + gamma * D_norm. Ignored when
+    `custom_weights` is set.
+    """
+
+    custom_weights: tuple[float, float, float] | None = None
+    """Explicit signed (alpha, beta, gamma) overriding `weight_preset`; None to use the preset."""
+
+    info_radius: float = 1.0
+    """Eq. 16 radius ``d_r`` in metres of the disc around a frontier goal; > 0 and <= 10."""
+
+    min_frontier_size: int = 5
+    """Frontier clusters with fewer cells are dropped; 1 to 10000 cells."""
+
+    max_candidates: int = 20
+    """Frontier clusters evaluated per planning cycle, cheapest path energy first; 1 to 1000."""
+
+    goal_tolerance: float = 0.3
+    """Distance in metres within which a goal counts as reached; > 0 and <= 5."""
+
+    max_speed: float = 1.0
+    """Linear speed limit in m/s; > 0 and <= 2.0 (Jackal top speed)."""
+
+    max_yaw_rate: float = 2.0
+    """Yaw rate limit in rad/s; > 0 and <= 4.0."""
+
+    yaw_gain: float = 2.0
+    """Heading controller gain in 1/s: omega = yaw_gain * heading error, then clipped; > 0."""
+
+    turn_in_place_angle: float = 1.0
+    """Heading error in rad beyond which the robot stops and turns in place; 0 to pi."""
+
+    slowdown_distance: float = 0.5
+    """Clearance in metres ahead of the body below which speed falls linearly to 0; > 0."""
+
+    band_spacing: float = 0.2
+    """Distance in metres between elastic-band nodes; > 0 and <= 2."""
+
+    band_horizon: float = 3.0
+    """Length in metres of the global path the band covers ahead of the robot; >= 2 spacings."""
+
+    band_tension: float = 0.4
+    """Fraction of the way each interior node moves toward its neighbours' midpoint per
+    iteration (dimensionless); > 0 and <= 1."""
+
+    band_repulsion: float = 0.5
+    """Metres a node moves per metre of intrusion into `band_influence` per iteration; 0 to 1."""
+
+    band_influence: float = 0.6
+    """Distance in metres within which obstacle points repel band nodes; > 0 and <= 5."""
+
+    band_iterations: int = 20
+    """Deformation iterations per band update; 0 to 1000."""
+
+    lookahead: float = 0.5
+    """Distance in metres from the robot of the band point the controller steers to; > 0."""
+
+    replan_improvement: float = 0.1
+    """A new goal replaces the held one only if its utility beats the held goal's by this
+    fraction of the held utility's magnitude (dimensionless); 0 to 10."""
+
+    stuck_timeout: float = 6.0
+    """Seconds without 0.2 m of progress toward the held goal after which it is abandoned
+    (and never chosen again) and the robot replans; > 0."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"PlannerConfig.{f.name} must be finite, got {value}")
+        _check_range("robot_radius", self.robot_radius, 0.0, 2.0)
+        _check_range("distance_cost", self.distance_cost, 0.0, math.inf, low_open=True)
+        _check_range("climb_cost", self.climb_cost, 0.0, math.inf)
+        if self.custom_weights is None and self.weight_preset not in WEIGHT_PRESETS:
+            raise ValueError(
+                f"PlannerConfig.weight_preset must be one of {sorted(WEIGHT_PRESETS)}, "
+                f"got {self.weight_preset!r}"
+            )
+        if self.custom_weights is not None:
+            w = tuple(self.custom_weights)
+            if len(w) != 3 or not all(math.isfinite(float(x)) for x in w):
+                raise ValueError(
+                    "PlannerConfig.custom_weights must be three finite numbers "
+                    f"(alpha, beta, gamma), got {self.custom_weights!r}"
+                )
+        _check_range("info_radius", self.info_radius, 0.0, 10.0, low_open=True)
+        _check_int("min_frontier_size", self.min_frontier_size, 1, 10000)
+        _check_int("max_candidates", self.max_candidates, 1, 1000)
+        _check_range("goal_tolerance", self.goal_tolerance, 0.0, 5.0, low_open=True)
+        _check_range("max_speed", self.max_speed, 0.0, JACKAL_MAX_SPEED, low_open=True)
+        _check_range("max_yaw_rate", self.max_yaw_rate, 0.0, JACKAL_MAX_YAW_RATE, low_open=True)
+        _check_range("yaw_gain", self.yaw_gain, 0.0, 100.0, low_open=True)
+        _check_range("turn_in_place_angle", self.turn_in_place_angle, 0.0, math.pi)
+        _check_range("slowdown_distance", self.slowdown_distance, 0.0, 10.0, low_open=True)
+        _check_range("band_spacing", self.band_spacing, 0.0, 2.0, low_open=True)
+        _check_range("band_horizon", self.band_horizon, 2.0 * self.band_spacing, 100.0)
+        _check_range("band_tension", self.band_tension, 0.0, 1.0, low_open=True)
+        _check_range("band_repulsion", self.band_repulsion, 0.0, 1.0)
+        _check_range("band_influence", self.band_influence, 0.0, 5.0, low_open=True)
+        _check_int("band_iterations", self.band_iterations, 0, 1000)
+        _check_range("lookahead", self.lookahead, 0.0, 10.0, low_open=True)
+        _check_range("replan_improvement", self.replan_improvement, 0.0, 10.0)
+        _check_range("stuck_timeout", self.stuck_timeout, 0.0, 1e4, low_open=True)
+
+    @property
+    def weights(self) -> tuple[float, float, float]:
+        """Return the signed Eq. 15 weights (alpha, beta, gamma) on (I, T_norm, D_norm)."""
+        if self.custom_weights is not None:
+            a, b, g = (float(x) for x in self.custom_weights)
+            return a, b, g
+        return WEIGHT_PRESETS[self.weight_preset]
+
+
+def _check_range(
+    name: str, value: float, low: float, high: float, *, low_open: bool = False
+) -> None:
+    """Raise ValueError naming `name` unless low <= value <= high (low < value if low_open)."""
+    ok = (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ValueError(f"PlannerConfig.{name} must be in {bracket}{low}, {high}], got {value}")
+
+
+def _check_int(name: str, value: int, low: int, high: int) -> None:
+    """Raise ValueError naming `name` unless `value` is an int in [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ValueError(
+            f"PlannerConfig.{name} must be an integer in [{low}, {high}], got {value!r}"
+        )

@@ -1,0 +1,190 @@
+"""Per-robot decentralized exploration policy: frontier choice, goal keeping, path following.
+
+Each robot owns one `ExplorationPolicy`. Every planning cycle `plan` detects frontiers on the
+robot's belief, scores them with Eq. 15 from one Dijkstra run and picks the best affordable
+one; every control tick `control` follows the chosen path with the elastic band.
+
+A held goal is kept (its path refreshed from the robot's current cell on the new belief)
+unless it is reached, becomes unreachable or unaffordable, or the best new candidate beats
+its fresh utility by `replan_improvement`; the hysteresis stops a robot dithering between
+two frontiers of near-equal utility. Reached goals are remembered and never chosen again,
+since a frontier that survives a visit (for example one facing an obstacle's unseen
+interior) would otherwise trap the robot.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.config import PlannerConfig
+from planner.elastic_band import ElasticBand
+from planner.frontiers import find_frontiers
+from planner.utility import Belief, Candidate, cost_field, evaluate_frontiers, evaluate_goal
+
+_PROGRESS_WINDOW = 30  # path points searched ahead of the last progress index per tick
+_PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stuck timer
+
+
+class ExplorationPolicy:
+    """One robot's exploration policy: goal selection (Eq. 15-17) and elastic-band control."""
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config or PlannerConfig()
+        self.band = ElasticBand(self.config)
+        self._goal: Candidate | None = None
+        self._goal_xy: np.ndarray | None = None
+        self._path_xy = np.zeros((0, 2))
+        self._band_xy = np.zeros((0, 2))
+        self._progress = 0
+        self._best_gap = math.inf
+        self._stalled = 0.0
+        self._abandoned = 0
+        self._reached: list[np.ndarray] = []
+        self._done = False
+
+    @property
+    def goal(self) -> Candidate | None:
+        """Return the held goal candidate, or None."""
+        return self._goal
+
+    @property
+    def goal_xy(self) -> np.ndarray | None:
+        """Return the held goal's world ``(x, y)`` in metres, or None."""
+        return None if self._goal_xy is None else self._goal_xy.copy()
+
+    @property
+    def path_xy(self) -> np.ndarray:
+        """Return the held global path ``[N, 2]`` in world metres (empty without a goal)."""
+        return self._path_xy.copy()
+
+    @property
+    def band_xy(self) -> np.ndarray:
+        """Return the last elastic band ``[N, 2]`` in world metres (empty before `control`)."""
+        return self._band_xy.copy()
+
+    @property
+    def reached_xy(self) -> np.ndarray:
+        """Return ``[K, 2]`` world metres of goals reached so far."""
+        return np.asarray(self._reached, dtype=np.float64).reshape(-1, 2)
+
+    @property
+    def abandoned(self) -> int:
+        """Return how many goals were given up as unreachable in practice (stuck)."""
+        return self._abandoned
+
+    @property
+    def done(self) -> bool:
+        """Return True once a planning cycle found no reachable, affordable frontier."""
+        return self._done
+
+    def plan(
+        self,
+        belief: Belief,
+        pose_xy_yaw: tuple[float, float, float],
+        energy_left: float | None = None,
+    ) -> Candidate | None:
+        """Return the goal to pursue after this planning cycle, or None when none is affordable.
+
+        `pose_xy_yaw` is ``(x, y, yaw)`` in metres and radians; `energy_left` is the remaining
+        Eq. 1 budget (energy units), None for unlimited.
+        """
+        cfg = self.config
+        robot_xy = np.asarray(pose_xy_yaw[:2], dtype=np.float64)
+        if self._goal_xy is not None and self._within(robot_xy, self._goal_xy):
+            self._reached.append(self._goal_xy.copy())
+            self._clear_goal()
+        rows, cols = belief.shape
+        start = belief.grid.world_to_cell(robot_xy)
+        start = (int(np.clip(start[0], 0, rows - 1)), int(np.clip(start[1], 0, cols - 1)))
+        field = cost_field(belief, start, cfg, energy_left)
+        frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
+        skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
+        candidates = evaluate_frontiers(
+            belief, frontiers, start, cfg, energy_left, field=field, skip_near=skip
+        )
+        held = None
+        if self._goal is not None:
+            held = evaluate_goal(belief, field, self._goal.goal, cfg, self._goal.frontier_size)
+            budget = math.inf if energy_left is None else energy_left
+            if held is not None and held.cost > budget:
+                held = None
+        choice = self._choose(held, candidates)
+        if choice is None:
+            self._clear_goal()
+            self._done = True
+            return None
+        self._done = False
+        self._set_goal(choice, belief)
+        return choice
+
+    def control(
+        self, pose: tuple[float, float, float], obstacle_xy: np.ndarray, dt: float = 0.1
+    ) -> tuple[float, float]:
+        """Return ``(v in m/s, omega in rad/s)`` toward the held goal; (0, 0) without one.
+
+        `obstacle_xy` ``[M, 2]`` are the latest scan's obstacle points in the world frame;
+        `dt` is the control period in seconds (for the stuck timer). A goal approached by
+        less than 0.2 m within `stuck_timeout` is abandoned: it is remembered like a reached
+        goal so it is not chosen again, and the next planning cycle picks another.
+        """
+        if self._goal_xy is None or self._path_xy.shape[0] == 0:
+            self._band_xy = np.zeros((0, 2))
+            return 0.0, 0.0
+        robot_xy = np.asarray(pose[:2], dtype=np.float64)
+        gap = math.hypot(*(robot_xy - self._goal_xy))
+        if gap < self._best_gap - _PROGRESS_STEP:
+            self._best_gap, self._stalled = gap, 0.0
+        else:
+            self._stalled += dt
+        if self._stalled > self.config.stuck_timeout:
+            self._reached.append(self._goal_xy.copy())
+            self._abandoned += 1
+            self._clear_goal()
+            self._band_xy = np.zeros((0, 2))
+            return 0.0, 0.0
+        if self._within(robot_xy, self._goal_xy):
+            self._band_xy = robot_xy[None, :].copy()
+            return 0.0, 0.0
+        # Only a window ahead is searched so a path looping back near itself is not skipped.
+        lo = self._progress
+        hi = min(self._path_xy.shape[0], lo + _PROGRESS_WINDOW)
+        window = self._path_xy[lo:hi]
+        self._progress = lo + int(np.argmin(np.hypot(*(window - robot_xy).T)))
+        remaining = self._path_xy[self._progress + 1 :]
+        if remaining.shape[0] == 0:
+            remaining = self._path_xy[-1:]
+        self._band_xy = self.band.update(remaining, pose, obstacle_xy)
+        return self.band.command(pose, self._band_xy, obstacle_xy)
+
+    def _choose(self, held: Candidate | None, candidates: list[Candidate]) -> Candidate | None:
+        """Return the held goal unless a candidate beats it by `replan_improvement`."""
+        best = candidates[0] if candidates else None
+        if held is None:
+            return best
+        if best is None:
+            return held
+        margin = self.config.replan_improvement * abs(held.utility)
+        return best if best.utility > held.utility + margin else held
+
+    def _set_goal(self, candidate: Candidate, belief: Belief) -> None:
+        """Hold `candidate` and its path in world coordinates, restarting path progress."""
+        grid = belief.grid
+        if self._goal is None or tuple(self._goal.goal) != tuple(candidate.goal):
+            self._best_gap, self._stalled = math.inf, 0.0
+        self._goal = candidate
+        self._goal_xy = grid.cell_to_world(np.asarray(candidate.goal, dtype=np.float64))
+        self._path_xy = grid.cell_to_world(candidate.path.cells)
+        self._progress = 0
+
+    def _clear_goal(self) -> None:
+        """Drop the held goal and its path."""
+        self._goal = None
+        self._goal_xy = None
+        self._path_xy = np.zeros((0, 2))
+        self._progress = 0
+
+    def _within(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Return whether world points `a` and `b` are within `goal_tolerance` metres."""
+        return bool(math.hypot(*(np.asarray(a) - np.asarray(b))) <= self.config.goal_tolerance)

@@ -1,0 +1,301 @@
+"""Frontier utility of the paper's Eq. 15-17 on a robot's belief (predicted map + confidence).
+
+For a frontier goal ``g`` reached by the minimum-energy path ``tau`` from the robot::
+
+    I(g) = (1 / |A_dr|) * sum_{A_dr, unobserved} traversability * uncertainty      (Eq. 16)
+    T(g) = sum_{cells of tau} m(x, y)          (heights in metres)                   (Eq. 17)
+    D(g) = length of tau in metres
+    U(g) = alpha * I + beta * T_norm + gamma * D_norm                                (Eq. 15)
+
+``A_dr`` is the disc of radius ``d_r`` around ``g``; ``|A_dr|`` counts *all* its cells (as in
+Eq. 16), so observed cells and cells beyond the map contribute zero rather than shrinking the
+denominator: a goal whose surroundings are mostly known is worth less. Traversability is
+``1 - obstacle`` of the predicted map (or ``1 - obstacle probability`` when the predictor gives
+one), uncertainty is ``1 - confidence``, and 1 everywhere for predictors without a confidence
+network (the paper's uniform uncertainty score).
+
+Normalisation, so that one set of weights works on any map: with ``L = hypot(H, W)`` the map
+diagonal in cells, ``T_norm = T / (z_max * L)`` and ``D_norm = D / (resolution * L)``. Both are
+map-constant rescalings of Eq. 17 and of D (a path's sum of heights still grows with its
+length, as in the paper), are independent of map size and resolution, and lie in [0, 1] for
+any path no longer than the diagonal. I is already in [0, 1]. The signs come from the weights
+(`PlannerConfig.weights`): reward I, penalise T and D.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from planner.astar import (
+    GridPath,
+    costs_from,
+    disc_offsets_mask,
+    disc_window,
+    grid_path,
+    inflate_obstacles,
+)
+from planner.astar import path_to as _path_to
+from planner.config import PlannerConfig
+from planner.frontiers import Frontier, reachable_goal
+from testbed.maps import OBSTACLE_THRESHOLD, Z_MAX, GridMap, image_to_heights
+
+
+@dataclass(frozen=True)
+class Belief:
+    """What one robot plans on: its predicted map image, what it observed, and confidence.
+
+    image: predicted map image, float32 ``[H, W]`` in [0, 1] (observed cells hold observed
+        values), encoded as in `testbed.maps.heights_to_image`.
+    observed: bool ``[H, W]``, True where the robot has observed.
+    resolution: cell edge in metres.
+    origin: world ``(x, y)`` in metres of the grid's lower-left corner.
+    confidence: float ``[H, W]`` in [0, 1] (1 = certain), or None for predictors without one.
+    obstacle_prob: float ``[H, W]`` in [0, 1] obstacle probability, or None to use the image.
+    threshold: image value above which a cell is an obstacle (the predictor's calibrated one).
+    z_max: elevation range in metres the image is normalised by.
+    """
+
+    image: np.ndarray
+    observed: np.ndarray
+    resolution: float
+    origin: tuple[float, float] = (0.0, 0.0)
+    confidence: np.ndarray | None = None
+    obstacle_prob: np.ndarray | None = None
+    threshold: float = OBSTACLE_THRESHOLD
+    z_max: float = Z_MAX
+
+    def __post_init__(self) -> None:
+        shape = np.shape(self.image)
+        if len(shape) != 2:
+            raise ValueError(f"Belief.image must be 2-D, got shape {shape}")
+        for name in ("observed", "confidence", "obstacle_prob"):
+            value = getattr(self, name)
+            if value is not None and np.shape(value) != shape:
+                raise ValueError(f"Belief.{name} shape {np.shape(value)} != image shape {shape}")
+        if not self.resolution > 0:
+            raise ValueError(f"Belief.resolution must be > 0 m, got {self.resolution}")
+        if not 0.0 < self.threshold <= 1.0:
+            raise ValueError(f"Belief.threshold must be in (0, 1], got {self.threshold}")
+        if not self.z_max > 0:
+            raise ValueError(f"Belief.z_max must be > 0 m, got {self.z_max}")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Return ``(rows, cols)``."""
+        rows, cols = np.shape(self.image)
+        return rows, cols
+
+    @cached_property
+    def _decoded(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(heights in m, obstacle mask)`` decoded once from the image."""
+        return image_to_heights(self.image, self.threshold, self.z_max)
+
+    @property
+    def heights(self) -> np.ndarray:
+        """Return float32 ``[H, W]`` terrain heights in metres (obstacles read as z_max)."""
+        return self._decoded[0]
+
+    @property
+    def obstacles(self) -> np.ndarray:
+        """Return the bool ``[H, W]`` obstacle mask (image above `threshold`)."""
+        return self._decoded[1]
+
+    @cached_property
+    def grid(self) -> GridMap:
+        """Return the belief as a `GridMap` (for frame conversions)."""
+        return GridMap(self.heights, self.obstacles, self.resolution, self.origin, self.z_max)
+
+    def traversability(self) -> np.ndarray:
+        """Return float ``[H, W]`` in [0, 1]: 1 - obstacle probability, or 1 - obstacle mask."""
+        if self.obstacle_prob is not None:
+            return 1.0 - np.clip(np.asarray(self.obstacle_prob, dtype=np.float64), 0.0, 1.0)
+        return (~self.obstacles).astype(np.float64)
+
+    def uncertainty(self) -> np.ndarray:
+        """Return float ``[H, W]`` in [0, 1]: 1 - confidence, or all ones without confidence."""
+        if self.confidence is None:
+            return np.ones(self.shape)
+        return 1.0 - np.clip(np.asarray(self.confidence, dtype=np.float64), 0.0, 1.0)
+
+    def info_density(self) -> np.ndarray:
+        """Return the Eq. 16 integrand ``[H, W]``: traversability x uncertainty, 0 if observed."""
+        density = self.traversability() * self.uncertainty()
+        density[np.asarray(self.observed, dtype=bool)] = 0.0
+        return density
+
+
+@dataclass(frozen=True)
+class CostField:
+    """One Dijkstra run from the robot on the inflated belief.
+
+    start: ``(row, col)`` of the robot.
+    blocked: bool ``[H, W]`` cells the robot's centre may not enter.
+    cost: float ``[H, W]`` Eq. 1 energy from the start, inf where unreachable or over budget.
+    pred: int ``[H, W]`` predecessor grid of `planner.astar.costs_from`.
+    """
+
+    start: tuple[int, int]
+    blocked: np.ndarray
+    cost: np.ndarray
+    pred: np.ndarray
+
+    def path_to(self, goal: tuple[int, int]) -> np.ndarray | None:
+        """Return int ``[N, 2]`` cells start..goal, or None if the goal is unreached."""
+        return _path_to(self.pred, goal)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A frontier goal with its Eq. 15-17 terms.
+
+    goal: ``(row, col)`` of the goal cell.
+    info: I of Eq. 16, in [0, 1].
+    traversability: T of Eq. 17, sum of path-cell heights in metres.
+    distance: D, path length in metres.
+    t_norm, d_norm: the normalised T and D the utility uses (see module docstring).
+    cost: Eq. 1 energy of the path (energy units, same as the budget).
+    utility: U of Eq. 15.
+    path: the minimum-energy grid path from the robot to `goal`.
+    frontier_size: cells in the goal's frontier cluster (0 when not from a cluster).
+    """
+
+    goal: tuple[int, int]
+    info: float
+    traversability: float
+    distance: float
+    t_norm: float
+    d_norm: float
+    cost: float
+    utility: float
+    path: GridPath
+    frontier_size: int = 0
+
+
+def cost_field(
+    belief: Belief,
+    start_cell: tuple[int, int],
+    config: PlannerConfig,
+    energy_left: float | None = None,
+) -> CostField:
+    """Return the `CostField` of one Dijkstra run from `start_cell`, pruned at `energy_left`."""
+    start = (int(start_cell[0]), int(start_cell[1]))
+    obstacles = belief.obstacles
+    blocked = inflate_obstacles(obstacles, config.robot_radius / belief.resolution)
+    rows, cols = belief.shape
+    if 0 <= start[0] < rows and 0 <= start[1] < cols:
+        # A robot inside the inflation margin (pushed there by the local band, or a wall seen
+        # late) must still be able to leave it: around the start only true obstacles block.
+        window, sub = disc_window(belief.shape, start, config.robot_radius / belief.resolution)
+        blocked[window][sub] = obstacles[window][sub]
+        blocked[start] = False
+    limit = math.inf if energy_left is None else max(0.0, float(energy_left))
+    cost, pred = costs_from(
+        blocked,
+        belief.heights,
+        start,
+        belief.resolution,
+        config.distance_cost,
+        config.climb_cost,
+        limit=limit,
+    )
+    return CostField(start, blocked, cost, pred)
+
+
+def information_gain(density: np.ndarray, goal: tuple[int, int], radius_cells: float) -> float:
+    """Return I of Eq. 16 (in [0, 1]): `density` summed over the disc at `goal` / disc cells."""
+    window, sub = disc_window(density.shape, goal, radius_cells)
+    area = int(disc_offsets_mask(radius_cells).sum())  # |A_dr|: the whole disc, in-map or not
+    return float(density[window][sub].sum() / area)
+
+
+def evaluate_goal(
+    belief: Belief,
+    field: CostField,
+    goal: tuple[int, int],
+    config: PlannerConfig,
+    frontier_size: int = 0,
+    density: np.ndarray | None = None,
+) -> Candidate | None:
+    """Return the `Candidate` for `goal` on `field`, or None if unreachable within the field."""
+    goal = (int(goal[0]), int(goal[1]))
+    cells = field.path_to(goal)
+    if cells is None:
+        return None
+    if density is None:
+        density = belief.info_density()
+    path = grid_path(
+        cells, belief.heights, belief.resolution, config.distance_cost, config.climb_cost
+    )
+    rows, cols = belief.shape
+    diagonal = math.hypot(rows, cols)
+    info = information_gain(density, goal, config.info_radius / belief.resolution)
+    trav = float(np.asarray(belief.heights, dtype=np.float64)[cells[:, 0], cells[:, 1]].sum())
+    t_norm = trav / (belief.z_max * diagonal)
+    d_norm = path.length_m / (belief.resolution * diagonal)
+    alpha, beta, gamma = config.weights
+    utility = alpha * info + beta * t_norm + gamma * d_norm
+    return Candidate(
+        goal, info, trav, path.length_m, t_norm, d_norm, path.cost, utility, path, frontier_size
+    )
+
+
+def evaluate_frontiers(
+    belief: Belief,
+    frontiers: list[Frontier],
+    start_cell: tuple[int, int],
+    config: PlannerConfig,
+    energy_left: float | None = None,
+    field: CostField | None = None,
+    skip_near: np.ndarray | None = None,
+) -> list[Candidate]:
+    """Return reachable, affordable frontier candidates sorted by utility, best first.
+
+    One Dijkstra run (`field`, computed here when None) prices every frontier. Each frontier's
+    goal is its member cell nearest the centroid among those reachable within `energy_left`
+    (energy units) and farther than `goal_tolerance` from every world point of `skip_near`
+    ``[K, 2]`` (metres); frontiers with no such member are skipped. Of the rest, the
+    `max_candidates` cheapest in path energy (larger cluster first on ties) are scored.
+    """
+    if field is None:
+        field = cost_field(belief, start_cell, config, energy_left)
+    budget = math.inf if energy_left is None else float(energy_left)
+    allowed = np.isfinite(field.cost) & (field.cost <= budget)
+    if skip_near is not None:
+        allowed &= ~_near_mask(belief, skip_near, config.goal_tolerance)
+    options = []
+    for frontier in frontiers:
+        goal = reachable_goal(frontier, allowed)
+        if goal is not None:
+            options.append((float(field.cost[goal]), -frontier.size, goal, frontier.size))
+    options.sort()
+    density = belief.info_density()
+    candidates = []
+    for _, _, goal, size in options[: config.max_candidates]:
+        candidate = evaluate_goal(belief, field, goal, config, size, density)
+        if candidate is not None and candidate.cost <= budget:
+            candidates.append(candidate)
+    candidates.sort(key=lambda c: -c.utility)
+    return candidates
+
+
+def _near_mask(belief: Belief, points_xy: np.ndarray, radius: float) -> np.ndarray:
+    """Return a bool ``[H, W]`` mask of cells whose centre is within `radius` m of a point."""
+    rows, cols = belief.shape
+    mask = np.zeros((rows, cols), dtype=bool)
+    points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if points.size == 0:
+        return mask
+    reach = int(math.ceil(radius / belief.resolution)) + 1
+    for xy, rc in zip(points, belief.grid.world_to_cell(points), strict=True):
+        r0, c0 = max(0, rc[0] - reach), max(0, rc[1] - reach)
+        r1, c1 = min(rows, rc[0] + reach + 1), min(cols, rc[1] + reach + 1)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        centres = belief.grid.cell_to_world(np.stack([rr, cc], axis=-1))
+        mask[r0:r1, c0:c1] |= np.hypot(*(centres - xy).transpose(2, 0, 1)) <= radius
+    return mask

@@ -1,0 +1,117 @@
+"""Per-robot exploration policy on synthetic beliefs, with a kinematic unicycle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from planner.config import PlannerConfig
+from planner.policy import ExplorationPolicy
+from planner.utility import Belief
+
+RES = 0.1  # m per cell
+
+
+def east_unknown_belief(confidence=None) -> Belief:
+    """6 x 6 m flat world; the western half (columns 0-29, x < 3 m) is observed."""
+    observed = np.zeros((60, 60), dtype=bool)
+    observed[:, :30] = True
+    return Belief(np.zeros((60, 60), np.float32), observed, RES, confidence=confidence)
+
+
+def band_belief(confidence=None) -> Belief:
+    """6 x 6 m flat world observed only in the band 2 <= x < 4 m: frontiers west and east."""
+    observed = np.zeros((60, 60), dtype=bool)
+    observed[:, 20:40] = True
+    return Belief(np.zeros((60, 60), np.float32), observed, RES, confidence=confidence)
+
+
+def test_goal_on_the_eastern_frontier():
+    policy = ExplorationPolicy(PlannerConfig())
+    cand = policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
+    assert cand is not None
+    assert cand.goal[1] == 29
+    assert_allclose(policy.goal_xy, [2.95, 3.05], atol=0.11)
+    path = policy.path_xy
+    assert_allclose(path[0], [1.55, 3.05])
+    assert_allclose(path[-1], policy.goal_xy)
+    assert cand.distance == pytest.approx(1.4, abs=0.15)
+    assert cand.cost <= 100.0 and not policy.done
+
+
+def test_tiny_energy_budget_gives_no_goal():
+    policy = ExplorationPolicy(PlannerConfig())
+    assert policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=0.1) is None
+    assert policy.done
+    assert policy.goal_xy is None and policy.path_xy.shape == (0, 2)
+    assert policy.control((1.5, 3.0, 0.0), np.zeros((0, 2))) == (0.0, 0.0)
+
+
+def test_fully_observed_map_is_done():
+    belief = Belief(np.zeros((30, 30), np.float32), np.ones((30, 30), bool), RES)
+    policy = ExplorationPolicy()
+    assert policy.plan(belief, (1.5, 1.5, 0.0), energy_left=None) is None
+    assert policy.done
+
+
+def test_goal_is_kept_unless_clearly_beaten():
+    cfg = PlannerConfig(replan_improvement=0.1)
+    policy = ExplorationPolicy(cfg)
+    first = policy.plan(band_belief(), (3.05, 3.05, 0.0))
+    assert first is not None and first.goal[1] == 39  # east is one cell nearer
+    # One cell west, the western frontier is marginally better: the held goal stays.
+    kept = policy.plan(band_belief(), (2.95, 3.05, 0.0))
+    assert kept is not None and kept.goal == first.goal
+    fresh = ExplorationPolicy(cfg).plan(band_belief(), (2.95, 3.05, 0.0))
+    assert fresh is not None and fresh.goal[1] == 20
+    # Now the east is predicted with certainty (no information left): switch west.
+    confidence = np.zeros((60, 60))
+    confidence[:, 40:] = 1.0
+    switched = policy.plan(band_belief(confidence), (2.95, 3.05, 0.0))
+    assert switched is not None and switched.goal[1] == 20
+    assert switched.utility > kept.utility
+
+
+def test_drives_to_the_goal_and_does_not_choose_it_again():
+    cfg = PlannerConfig()
+    policy = ExplorationPolicy(cfg)
+    belief = east_unknown_belief()
+    x, y, yaw = 1.5, 3.0, math.pi / 2  # facing north, goal to the east
+    goal = policy.plan(belief, (x, y, yaw), energy_left=100.0)
+    assert goal is not None
+    dt = 0.1
+    travelled = 0.0
+    for _ in range(80):
+        v, omega = policy.control((x, y, yaw), np.zeros((0, 2)))
+        assert 0.0 <= v <= cfg.max_speed and abs(omega) <= cfg.max_yaw_rate
+        x, y = x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt
+        yaw += omega * dt
+        travelled += v * dt
+        if math.hypot(x - policy.goal_xy[0], y - policy.goal_xy[1]) <= cfg.goal_tolerance:
+            break
+    else:
+        pytest.fail(f"robot did not reach the goal, ended at {(x, y)}")
+    assert travelled < 2.0 * goal.distance
+    assert policy.band_xy.shape[1] == 2
+    reached = policy.goal_xy
+    nxt = policy.plan(belief, (x, y, yaw), energy_left=100.0)
+    assert_allclose(policy.reached_xy, [reached])
+    assert nxt is not None
+    assert math.dist(policy.goal_xy, reached) > cfg.goal_tolerance
+
+
+def test_control_drops_passed_path_points():
+    policy = ExplorationPolicy(PlannerConfig())
+    policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
+    path = policy.path_xy
+    policy.control((1.5, 3.0, 0.0), np.zeros((0, 2)))
+    band_start = policy.band_xy
+    policy.control((2.2, 3.05, 0.0), np.zeros((0, 2)))
+    band_mid = policy.band_xy
+    assert_allclose(band_mid[0], [2.2, 3.05])
+    # No band node goes back west of the robot once the path behind it is dropped.
+    assert band_mid[:, 0].min() >= 2.2 - 1e-9
+    assert band_start[-1, 0] == pytest.approx(path[-1, 0])
