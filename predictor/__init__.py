@@ -1,0 +1,1 @@
+"""fourcnet predictor: the predictor interface, baselines, metrics and (later) 4CNet."""

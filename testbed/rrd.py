@@ -1,0 +1,67 @@
+"""Read rerun recordings back with rerun 0.41's ``rerun.chunk.RrdReader`` (tests, notebooks)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from rerun.chunk import LazyChunkStream, RrdReader
+
+_SCALARS_COLUMN = "Scalars:scalars"
+
+
+def _chunks(path: Path) -> LazyChunkStream:
+    """Return the chunks of the first recording store in an .rrd (not its blueprint)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no rerun recording at {path}")
+    return RrdReader(path).stream()
+
+
+def read_entity_paths(path: Path) -> set[str]:
+    """Return the entity paths (no leading slash, rerun's ``__`` internals left out) in an .rrd."""
+    paths = {chunk.entity_path.lstrip("/") for chunk in _chunks(path)}
+    return {p for p in paths if p and not p.startswith("__")}
+
+
+def read_scalar_timeseries(
+    path: Path, entity: str, timeline: str = "tick"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(times, values)`` of a Scalars entity, sorted by ``timeline``.
+
+    times: int64 ticks for ``tick``, float seconds for ``sim_time``. values: float64 ``[N]``
+    (``[N, k]`` if k scalars were logged per row).
+    """
+    target = "/" + entity.strip("/")
+    times: list[np.ndarray] = []
+    values: list[np.ndarray] = []
+    for chunk in _chunks(path):
+        if chunk.entity_path != target or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if _SCALARS_COLUMN not in names or timeline not in names:
+            continue
+        col = batch.column(_SCALARS_COLUMN)
+        keep = np.asarray(col.is_valid())
+        tcol = batch.column(timeline)
+        t = np.asarray(tcol.cast("int64").to_numpy(zero_copy_only=False))[keep]
+        if str(tcol.type).startswith("duration"):
+            t = t.astype(np.float64) * 1e-9
+        rows = col.filter(keep)
+        flat = np.asarray(rows.flatten().to_numpy(zero_copy_only=False), dtype=np.float64)
+        width = max(1, len(flat) // max(1, len(rows)))
+        times.append(t)
+        values.append(flat.reshape(len(rows), width))
+    if not values:
+        raise KeyError(f"no scalar series {entity!r} on timeline {timeline!r} in {path}")
+    t_all = np.concatenate(times)
+    v_all = np.concatenate(values)
+    order = np.argsort(t_all, kind="stable")
+    v_all = v_all[order]
+    return t_all[order], (v_all[:, 0] if v_all.shape[1] == 1 else v_all)
+
+
+def read_scalar_series(path: Path, entity: str, timeline: str = "tick") -> np.ndarray:
+    """Return the values of a Scalars entity (e.g. ``team/coverage``) in ``timeline`` order."""
+    return read_scalar_timeseries(path, entity, timeline)[1]

@@ -1,0 +1,149 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from testbed.cli import main
+from testbed.config import ConfigError, from_dict
+from testbed.rrd import read_entity_paths, read_scalar_series
+from testbed.terrain import TerrainConfig
+from testbed.trial import Trial, TrialConfig, budget_for
+
+SMALL = TerrainConfig(size=(8.0, 8.0))
+
+
+def _small(tmp_path: Path, **kw) -> tuple[Trial, dict]:
+    cfg = TrialConfig(robots=2, terrain=SMALL, budget="high", **kw)
+    trial = Trial(cfg, out_root=tmp_path)
+    first_view = max(m.coverage() for m in trial.sim.maps)
+    summary = trial.run()
+    summary["first_view"] = 100 * first_view
+    return trial, summary
+
+
+def test_two_robot_trial_finishes_explores_and_keeps_budgets(tmp_path):
+    trial, s = _small(tmp_path, seed=1)
+    run = trial.run_dir
+    assert run == tmp_path / "default" / "npe__r2__opposite__high__s1"
+    for name in ("config.json", "summary.json", "metrics.jsonl", "recording.rrd"):
+        assert (run / name).is_file()
+    assert s["team_coverage"] > s["first_view"] + 10
+    assert s["sim_time"] < trial.cfg.max_time  # ended because budgets/frontiers ran out
+    for r in s["robots"]:
+        # A robot stops at the first tick past its budget: at most one tick of motion over.
+        assert r["energy_used"] <= r["energy_budget"] + 0.15
+        assert r["obstacle_contact_ticks"] == 0
+        assert r["distance"] > 1.0
+        assert {"mse_unobserved", "oiou_unobserved", "mse_map", "oiou_map"} <= set(r["prediction"])
+    on_disk = json.loads((run / "summary.json").read_text())
+    assert on_disk["team_coverage"] == pytest.approx(s["team_coverage"])
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert len(rows) >= 5 and rows[-1]["team_coverage"] >= rows[0]["team_coverage"]
+    config = json.loads((run / "config.json").read_text())
+    assert from_dict(TrialConfig, config) == trial.cfg  # the run folder reproduces the trial
+
+
+def test_recording_has_the_trial_entities(tmp_path):
+    trial, s = _small(tmp_path, seed=2)
+    rrd = trial.run_dir / "recording.rrd"
+    paths = read_entity_paths(rrd)
+    for e in (
+        "world/terrain",
+        "world/obstacles",
+        "world/robots/robot0/pose",
+        "world/robots/robot0/scan",
+        "world/robots/robot0/path",
+        "world/robots/robot0/goal",
+        "robots/robot0/observed",
+        "robots/robot0/predicted",
+        "robots/robot0/confidence",
+        "robots/robot1/trajectories",
+        "robots/robot1/energy_used",
+        "team/coverage",
+    ):
+        assert e in paths, e
+    cov = read_scalar_series(rrd, "team/coverage")
+    assert cov[-1] == pytest.approx(s["team_coverage"], abs=2.0)
+    assert np.all(np.diff(cov) >= -1e-9)  # team coverage never shrinks
+
+
+def test_same_seed_same_trial(tmp_path):
+    _, a = _small(tmp_path / "a", seed=3, record=False)
+    _, b = _small(tmp_path / "b", seed=3, record=False)
+    for key in ("team_coverage", "sim_time", "planning_cycles"):
+        assert a[key] == b[key]
+    for ra, rb in zip(a["robots"], b["robots"], strict=True):
+        assert ra["energy_used"] == rb["energy_used"] and ra["distance"] == rb["distance"]
+
+
+def test_oracle_covers_at_least_as_much_as_npe_on_average(tmp_path):
+    cov = {}
+    for pred in ("npe", "oracle"):
+        cov[pred] = np.mean(
+            [
+                Trial(TrialConfig(seed=s, predictor=pred, record=False), tmp_path).run()[
+                    "team_coverage"
+                ]
+                for s in range(4)
+            ]
+        )
+    assert cov["oracle"] >= cov["npe"]
+
+
+def test_budget_rule_is_size_independent_and_ordered():
+    base = TrialConfig()
+    lo, med, hi = (budget_for(TrialConfig(budget=b)) for b in ("low", "medium", "high"))
+    assert lo < med < hi and hi == pytest.approx(3 * lo)
+    # medium: 0.4 * 225 m^2 / (2 * 1.5 m) / 3 robots
+    assert budget_for(base) == pytest.approx(0.4 * 225 / 3.0 / 3)
+    big = TrialConfig(terrain=TerrainConfig(size=(30.0, 30.0)))
+    assert budget_for(big) == pytest.approx(4 * budget_for(base))  # same share of the area
+    assert budget_for(TrialConfig(budget_energy=12.5)) == 12.5
+
+
+def test_bad_trial_config_names_the_field():
+    with pytest.raises(ConfigError, match="TrialConfig.budget"):
+        TrialConfig(budget="huge")
+    with pytest.raises(ConfigError, match="TrialConfig.predictor"):
+        TrialConfig(predictor="magic")
+    with pytest.raises(ConfigError, match="unknown config key robts"):
+        from_dict(TrialConfig, {"robts": 3})
+    with pytest.raises(ConfigError, match="PlannerConfig|info_radius"):
+        from_dict(TrialConfig, {"planner": {"info_radius": -1}})
+
+
+def test_cli_runs_a_trial_with_flags_and_reports_config_errors(tmp_path, capsys):
+    code = main(
+        [
+            "run",
+            "--robots",
+            "2",
+            "--terrain-size",
+            "8,8",
+            "--budget",
+            "low",
+            "--seed",
+            "4",
+            "--predictor",
+            "oracle",
+            "--no-progress",
+            "--record",
+            "false",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "team coverage" in out and "oracle__r2__opposite__low__s4" in out
+    summary = json.loads(
+        (tmp_path / "default" / "oracle__r2__opposite__low__s4" / "summary.json").read_text()
+    )
+    assert summary["predictor"] == "oracle" and len(summary["robots"]) == 2
+    assert main(["run", "--robots", "0", "--out", str(tmp_path)]) == 2
+    assert "TrialConfig.robots" in capsys.readouterr().err
+    toml = tmp_path / "study.toml"
+    toml.write_text('robots = 2\nbudgett = "low"\n')
+    assert main(["run", "--config", str(toml), "--out", str(tmp_path)]) == 2
+    assert "unknown config key budgett" in capsys.readouterr().err
