@@ -17,9 +17,9 @@ import numpy as np
 from testbed.config import check_range
 
 HIT_NONE, HIT_TERRAIN, HIT_OBSTACLE, HIT_ROBOT = 0, 1, 2, 3
-# Geom groups the beams test: all but group 2, the robots' visual-only geoms, which duplicate
-# their collision geoms at beam height (skipping them made scans about a third cheaper).
-RAY_GROUPS = np.array([1, 1, 0, 1, 1, 1], dtype=np.uint8)
+# Geom groups the beams test: all but group 1 (the Jackal's wheel spheres, below the beams)
+# and group 2 (visual-only duplicates of collision geoms); skipping them made scans cheaper.
+RAY_GROUPS = np.array([1, 0, 0, 1, 1, 1], dtype=np.uint8)
 
 
 @dataclass(frozen=True)

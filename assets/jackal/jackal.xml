@@ -21,8 +21,10 @@
         <geom group="3" friction="1.0 0.02 0.001" condim="3" solref="0.004 1" contype="2"
               conaffinity="2"/>
         <default class="wheel_collision">
+          <!-- Group 1, not 3: wheels sit below the beams, and leaving them out of the ray
+               casts spares every beam a test against its own robot's four wheels. -->
           <geom type="sphere" size="0.098" friction="1.1 0.02 0.001" condim="6" contype="3"
-                conaffinity="3"/>
+                conaffinity="3" group="1"/>
         </default>
       </default>
       <default class="wheel_visual">
