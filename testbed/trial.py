@@ -187,7 +187,7 @@ class Trial:
         plan_every = max(1, int(round(cfg.plan_period / dt)))
         log_every = max(1, int(round(cfg.log_period / dt)))
         max_ticks = int(round(cfg.max_time / dt))
-        bar = _progress(max_ticks, progress)
+        bar = _progress(progress)
         wall0 = time.perf_counter()
         try:
             tick = 0
@@ -208,10 +208,14 @@ class Trial:
                     t0 = time.perf_counter()
                     self._log(tick, rec, log, full=tick % log_every == 0)
                     sim.timers.add("logging", time.perf_counter() - t0)
-                if bar is not None:
-                    bar.update(1)
-                    if tick % log_every == 0:
-                        bar.set_postfix(cov=f"{100 * sim.team_coverage():.1f}%")
+                if bar is not None and tick % log_every == 0:
+                    spent = (
+                        100
+                        * sum(min(e.used, e.budget) for e in sim.energy)
+                        / (sum(e.budget for e in sim.energy))
+                    )
+                    bar.update(int(spent) - bar.n)
+                    bar.set_postfix(cov=f"{100 * sim.team_coverage():.1f}%", t=f"{sim.time:.0f}s")
             summary = self.summary(time.perf_counter() - wall0)
             if rec is not None:
                 rec.log_event(f"trial finished: coverage {summary['team_coverage']:.1f}%")
@@ -317,9 +321,10 @@ class Trial:
         }
 
 
-def _progress(total: int, on: bool):
+def _progress(on: bool):
+    """Return a progress bar over the team's energy budget (percent spent), or None."""
     if not on:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="tick", desc="trial", leave=False)
+    return tqdm(total=100, unit="%", desc="budget spent", leave=False)
