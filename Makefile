@@ -22,6 +22,9 @@ $(STAMP): pyproject.toml Makefile
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet '$(TORCH)'
 	$(PY) -m pip install --quiet -e '.[dev]'
+	# These two depend on torch/torchvision: --no-deps keeps the CPU torch and skips
+	# torchvision (neither package is imported directly; see predictor/perceptual.py).
+	$(PY) -m pip install --quiet --no-deps stlpips-pytorch==0.0.2 piq==0.8.0
 	touch $@
 
 clean:

@@ -1,0 +1,1 @@
+"""Networks of 4CNet and its learned baselines (one file per network)."""

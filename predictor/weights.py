@@ -1,0 +1,114 @@
+"""Weights on disk: ``<name>.safetensors`` plus a ``<name>.json`` sidecar (DESIGN.md).
+
+The sidecar holds the architecture config, preset, dataset version, training steps, wall
+time, held-out metrics and the sha256 of the tensor file. Loading checks the hash and the
+config and fails with a message that names the file and the fix; a loaded state must hold
+only finite numbers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "weights"
+
+
+class WeightsError(RuntimeError):
+    """A weights file is missing, corrupt or does not match the network asked for."""
+
+
+def sha256(path: Path) -> str:
+    """Return the hex sha256 of a file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def save_weights(
+    model: torch.nn.Module, path: Path, config: dict[str, Any], meta: dict[str, Any]
+) -> Path:
+    """Write ``path`` (.safetensors) and its .json sidecar atomically; return the sidecar path."""
+    path = Path(path).with_suffix(".safetensors")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    for k, v in state.items():
+        if v.is_floating_point() and not torch.isfinite(v).all():
+            raise WeightsError(f"refusing to save {path}: tensor {k} holds NaN/inf")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".safetensors.tmp")
+    os.close(fd)
+    save_file(state, tmp)
+    os.replace(tmp, path)
+    side = path.with_suffix(".json")
+    record = {"config": config, **meta, "sha256": sha256(path), "file": path.name}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(record, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, side)
+    return side
+
+
+def read_sidecar(path: Path) -> dict[str, Any]:
+    """Return the sidecar record of a weights file; raise WeightsError naming the file."""
+    path = Path(path).with_suffix(".safetensors")
+    side = path.with_suffix(".json")
+    if not path.is_file() or not side.is_file():
+        raise WeightsError(
+            f"weights {path} (with {side.name}) not found; train them with "
+            "`fourcnet train ...` or restore the file from the repository"
+        )
+    try:
+        return json.loads(side.read_text())
+    except json.JSONDecodeError as exc:
+        raise WeightsError(
+            f"{side} is not valid JSON ({exc}); restore it from the repository or retrain"
+        ) from None
+
+
+def load_weights(
+    model: torch.nn.Module, path: Path, config: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Load ``path`` into ``model`` after checking hash and config; return the sidecar."""
+    path = Path(path).with_suffix(".safetensors")
+    record = read_sidecar(path)
+    digest = sha256(path)
+    if digest != record.get("sha256"):
+        raise WeightsError(
+            f"{path} is corrupt: sha256 {digest[:12]}... does not match its "
+            f"sidecar ({str(record.get('sha256'))[:12]}...); restore the file "
+            "from the repository or retrain"
+        )
+    if config is not None and record.get("config") != config:
+        diff = sorted(
+            k
+            for k in set(config) | set(record.get("config", {}))
+            if config.get(k) != record.get("config", {}).get(k)
+        )
+        raise WeightsError(
+            f"{path} was trained with a different config (fields {diff}); "
+            "build the network from the sidecar's config or retrain"
+        )
+    try:
+        state = load_file(str(path))
+    except Exception as exc:  # safetensors raises its own error types
+        raise WeightsError(f"{path} cannot be read ({exc}); restore it or retrain") from None
+    for k, v in state.items():
+        if v.is_floating_point() and not torch.isfinite(v).all():
+            raise WeightsError(f"{path}: tensor {k} holds NaN/inf; retrain")
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise WeightsError(
+            f"{path} does not fit the network (missing {missing[:3]}, "
+            f"unexpected {unexpected[:3]}); check the sidecar's config"
+        )
+    return record
