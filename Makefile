@@ -29,3 +29,16 @@ $(STAMP): pyproject.toml Makefile
 
 clean:
 	rm -rf $(VENV) runs/out
+
+# Reproduce the shipped small-preset weights (about 2 CPU-hours on 2 cores; see docs/training.md).
+.PHONY: weights
+weights: $(STAMP)
+	$(VENV)/bin/fourcnet data generate --preset small --out data/small
+	$(VENV)/bin/fourcnet train cmtp --minutes 8
+	$(VENV)/bin/fourcnet train reg --minutes 15
+	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 20
+	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-nocn --data data/small --out data/small-pm
+	$(VENV)/bin/fourcnet train cn --minutes 8
+	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 20
+	$(VENV)/bin/fourcnet train aem --minutes 8
+	$(VENV)/bin/fourcnet train taem --minutes 8

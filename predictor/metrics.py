@@ -1,25 +1,49 @@
-"""Map prediction metrics on the paper's scale, each over the unobserved region and the map.
+"""Map prediction metrics on the paper's scale (Sec. VII.A), over a region and over the map.
 
-MSE on image values x 255 (the paper's 0-255 grayscale), OIOU = obstacle intersection over
-union, VTS = share of a trajectory's cells that the prediction calls traversable.
+All take batches ``[B, H, W]`` (a ``[H, W]`` truth or region broadcasts over the batch) and
+return one value per sample ``[B]``:
+
+- MSE on image values x 255 (the paper's 0-255 grayscale heightmap).
+- OIOU, obstacle intersection over union: predicted obstacles are cells above the method's
+  threshold, true obstacles cells above 0.8. When neither has an obstacle in the region the
+  union is empty and the prediction is right, so OIOU is 1 (``empty=`` changes this, e.g.
+  to nan to leave such samples out of an average).
+- FSIM (Zhang et al. 2011; ``predictor.fsim``) of the predicted against the true image.
+- VTS, valid trajectory score: the share of trajectory cells (trajectory image > 0.5) that
+  the prediction calls traversable (value <= the method's threshold).
+
+A region is a bool mask of the cells to score; ``None`` scores the whole map. A sample with
+an empty region (or no trajectory cells in it, for VTS) gives nan: there is nothing to
+score. ``evaluate`` computes all four over the unobserved region and over the whole map.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from predictor import fsim as _fsim
 from testbed.maps import OBSTACLE_THRESHOLD
+
+TRAJECTORY_LEVEL = 0.5  # trajectory image value above which a cell is on a trajectory
 
 
 def _region(shape: tuple[int, ...], region: np.ndarray | None) -> np.ndarray:
-    return np.ones(shape, bool) if region is None else np.asarray(region, bool)
+    """Return the region as a bool array broadcast to ``shape`` (all True for None)."""
+    if region is None:
+        return np.ones(shape, bool)
+    return np.broadcast_to(np.asarray(region, bool), shape)
+
+
+def _ratio(num: np.ndarray, den: np.ndarray, empty: float) -> np.ndarray:
+    """Return ``num / den`` as float64, ``empty`` where ``den`` is 0."""
+    return np.where(den > 0, num / np.maximum(den, 1), empty).astype(np.float64)
 
 
 def mse(pred: np.ndarray, truth: np.ndarray, region: np.ndarray | None = None) -> np.ndarray:
-    """Return per-sample MSE of images on the 0-255 scale over ``region`` ``[B]``."""
+    """Return per-sample MSE on the 0-255 scale over ``region`` ``[B]`` (nan if empty)."""
     pred = np.asarray(pred)
-    reg = np.broadcast_to(_region(pred.shape, region), pred.shape)
-    err = ((pred.astype(np.float64) - truth) * 255.0) ** 2
+    reg = _region(pred.shape, region)
+    err = ((pred.astype(np.float64) - np.asarray(truth, np.float64)) * 255.0) ** 2
     n = reg.sum(axis=(-2, -1))
     return np.where(n > 0, (err * reg).sum(axis=(-2, -1)) / np.maximum(n, 1), np.nan)
 
@@ -29,14 +53,19 @@ def oiou(
     truth: np.ndarray,
     region: np.ndarray | None = None,
     threshold: float = OBSTACLE_THRESHOLD,
+    empty: float = 1.0,
 ) -> np.ndarray:
-    """Return per-sample obstacle IoU over ``region`` ``[B]`` (1 when neither has obstacles)."""
-    reg = np.broadcast_to(_region(pred.shape, region), pred.shape)
+    """Return per-sample obstacle IoU in [0, 1] over ``region`` ``[B]`` (``empty`` if no union).
+
+    ``threshold`` is the prediction's obstacle threshold; the truth always uses 0.8.
+    """
+    pred = np.asarray(pred)
+    reg = _region(pred.shape, region)
     p = (pred > threshold) & reg
-    t = (truth > OBSTACLE_THRESHOLD) & reg
+    t = (np.asarray(truth) > OBSTACLE_THRESHOLD) & reg
     inter = (p & t).sum(axis=(-2, -1))
     union = (p | t).sum(axis=(-2, -1))
-    return np.where(union > 0, inter / np.maximum(union, 1), 1.0)
+    return _ratio(inter, union, empty)
 
 
 def vts(
@@ -45,9 +74,60 @@ def vts(
     region: np.ndarray | None = None,
     threshold: float = OBSTACLE_THRESHOLD,
 ) -> np.ndarray:
-    """Return per-sample share of trajectory cells predicted traversable ``[B]`` (nan if none)."""
-    reg = np.broadcast_to(_region(pred.shape, region), pred.shape)
-    traj = (np.asarray(trajectories) > 0.5) & reg
+    """Return per-sample share in [0, 1] of trajectory cells predicted traversable ``[B]``.
+
+    nan for a sample without trajectory cells in ``region``.
+    """
+    pred = np.asarray(pred)
+    reg = _region(pred.shape, region)
+    traj = (np.asarray(trajectories) > TRAJECTORY_LEVEL) & reg
     free = pred <= threshold
     n = traj.sum(axis=(-2, -1))
-    return np.where(n > 0, (traj & free).sum(axis=(-2, -1)) / np.maximum(n, 1), np.nan)
+    return _ratio((traj & free).sum(axis=(-2, -1)), n, np.nan)
+
+
+def fsim(pred: np.ndarray, truth: np.ndarray, region: np.ndarray | None = None) -> np.ndarray:
+    """Return per-sample FSIM (1 = identical) over ``region`` ``[B]`` (nan if empty).
+
+    Phase congruency and gradients are computed on the whole images; ``region`` restricts
+    the PC_m-weighted mean (see ``predictor.fsim``).
+    """
+    pred = np.asarray(pred, np.float32)
+    squeeze = pred.ndim == 2
+    out = _fsim.fsim(pred, np.broadcast_to(np.asarray(truth, np.float32), pred.shape), region)
+    return out[0] if squeeze else out
+
+
+def evaluate(
+    pred: np.ndarray,
+    truth: np.ndarray,
+    observed_mask: np.ndarray,
+    trajectories: np.ndarray | None = None,
+    threshold: float = OBSTACLE_THRESHOLD,
+    fsim_metric: bool = True,
+) -> dict[str, np.ndarray]:
+    """Return every metric per sample ``[B]``, keyed ``<metric>_unobserved`` / ``<metric>_map``.
+
+    Keys: ``mse_*`` (0-255 scale), ``oiou_*``, ``fsim_*`` (unless ``fsim_metric`` is False,
+    the costly one) and ``vts_*`` (when ``trajectories`` is given). ``pred`` ``[B, H, W]``,
+    ``truth`` ``[B, H, W]`` or ``[H, W]``, ``observed_mask`` bool (True = observed), both
+    batched or 2-D; ``threshold`` is the method's obstacle threshold.
+    """
+    pred = np.asarray(pred, np.float32)
+    if pred.ndim == 2:
+        pred = pred[None]
+    if pred.ndim != 3:
+        raise ValueError(f"evaluate: pred must be [B, H, W], got shape {pred.shape}")
+    truth = np.broadcast_to(np.asarray(truth, np.float32), pred.shape)
+    unobserved = ~np.broadcast_to(np.asarray(observed_mask, bool), pred.shape)
+    out: dict[str, np.ndarray] = {}
+    for label, region in (("unobserved", unobserved), ("map", None)):
+        out[f"mse_{label}"] = mse(pred, truth, region)
+        out[f"oiou_{label}"] = oiou(pred, truth, region, threshold)
+        if trajectories is not None:
+            out[f"vts_{label}"] = vts(pred, trajectories, region, threshold)
+    if fsim_metric:
+        out["fsim_unobserved"], out["fsim_map"] = _fsim.fsim_regions(
+            pred, truth, [unobserved, None]
+        )
+    return dict(sorted(out.items()))

@@ -2,20 +2,84 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
 from predictor.base import NonPredictive, Oracle, Predictor
+from predictor.baselines import DatabasePredictor, Inpaint
+from predictor.baselines.db import DEFAULT_DATABASE
 from testbed.maps import GridMap
 
-# Each factory receives the world's ground truth; only the oracle may look at it.
-_FACTORIES: dict[str, Callable[[GridMap], Predictor]] = {
-    "npe": lambda truth: NonPredictive(),
-    "oracle": lambda truth: Oracle(truth),
+
+@functools.lru_cache(maxsize=1)
+def _database(path: Path, mtime_ns: int) -> DatabasePredictor:
+    """Return the DB database at ``path``, loaded once per file version (it can be 0.5 GB)."""
+    return DatabasePredictor.load(path)
+
+
+def _db(ctx: Context) -> Predictor:
+    """Return DB on ``assets/weights/db_small.npz``; raise naming the file if it is missing."""
+    path = DEFAULT_DATABASE
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"predictor 'db' needs its map database {path}, which does not exist; build it "
+            "from training-split map images with "
+            "predictor.baselines.DatabasePredictor.build(maps, path)"
+        )
+    return _database(path, path.stat().st_mtime_ns)
+
+
+def _learned(kind: str, **kw):
+    """Return a factory of a learned predictor (weights from assets/weights, small preset)."""
+
+    def factory(ctx: Context) -> Predictor:
+        from predictor import learned
+
+        res = ctx.resolution if ctx.resolution is not None else 15.0 / 64
+        if kind == "reg":
+            return learned.RegressionPredictor(resolution=res, seed=ctx.seed)
+        if kind == "aem":
+            return learned.AEMPredictor(resolution=res, seed=ctx.seed, **kw)
+        return learned.FourCNet(resolution=res, seed=ctx.seed, **kw)
+
+    return factory
+
+
+def _oracle(ctx: Context) -> Predictor:
+    if ctx.truth is None:
+        raise ValueError("predictor 'oracle' needs the world's ground truth (trials only)")
+    return Oracle(ctx.truth)
+
+
+# Each factory receives the trial's context; only the oracle may look at the ground truth.
+_FACTORIES: dict[str, Callable[[Context], Predictor]] = {
+    "npe": lambda ctx: NonPredictive(),
+    "oracle": _oracle,
+    "inpaint": lambda ctx: Inpaint("telea"),
+    "inpaint-ns": lambda ctx: Inpaint("ns"),
+    "db": _db,
+    "unet-reg": _learned("reg"),
+    "aem": _learned("aem", trajectory=False),
+    "taem": _learned("aem", trajectory=True),
+    "4cnet": _learned("4cnet", name="4cnet"),
+    "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False),
+    "4cnet-paper": _learned("4cnet", name="4cnet-paper"),
 }
 
 
-def register(name: str, factory: Callable[[GridMap], Predictor]) -> None:
-    """Register ``factory(truth) -> Predictor`` under ``name``."""
+@dataclass(frozen=True)
+class Context:
+    """What a predictor may be built from: the world's truth (oracle only), grid, seed."""
+
+    truth: GridMap | None = None
+    resolution: float | None = None
+    seed: int = 0
+
+
+def register(name: str, factory: Callable[[Context], Predictor]) -> None:
+    """Register ``factory(context) -> Predictor`` under ``name``."""
     _FACTORIES[name] = factory
 
 
@@ -24,8 +88,10 @@ def names() -> list[str]:
     return sorted(_FACTORIES)
 
 
-def make(name: str, truth: GridMap) -> Predictor:
+def make(
+    name: str, truth: GridMap | None = None, resolution: float | None = None, seed: int = 0
+) -> Predictor:
     """Return the predictor called ``name``; raise naming the valid choices."""
     if name not in _FACTORIES:
         raise ValueError(f"unknown predictor {name!r}; choose one of {', '.join(names())}")
-    return _FACTORIES[name](truth)
+    return _FACTORIES[name](Context(truth, resolution, seed))

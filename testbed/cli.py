@@ -92,6 +92,15 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1")
     view.add_argument("--port", type=int, default=9090, help="web viewer port")
     view.set_defaults(func=_cmd_view)
+    from predictor.train.cli import add_train_commands
+
+    add_train_commands(sub)
+    from predictor.data.cli import add_data_commands
+
+    add_data_commands(sub)
+    from predictor.eval_cli import add_eval_command
+
+    add_eval_command(sub)
     return p
 
 

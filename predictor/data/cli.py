@@ -45,6 +45,19 @@ def _cmd_info(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_predicted(ns: argparse.Namespace) -> int:
+    from predictor import registry
+    from predictor.data.predicted import generate_predicted
+    from predictor.data.store import MapDataset
+
+    ds = MapDataset(ns.data, "all")
+    res = ds.preset.world_size / ds.preset.cells
+    pred = registry.make(ns.predictor, None, resolution=res, seed=ns.seed)
+    manifest = generate_predicted(ds, pred, ns.out, progress=not ns.no_progress)
+    print(f"wrote {ns.out}: {manifest['counts']['total']} predicted maps by {ns.predictor}")
+    return 0
+
+
 def add_data_commands(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Return the ``data`` parser after adding it (with ``generate`` and ``info``)."""
     data = subparsers.add_parser("data", help="generate or inspect map-prediction datasets")
@@ -68,6 +81,17 @@ def add_data_commands(subparsers: argparse._SubParsersAction) -> argparse.Argume
     )
     gen.add_argument("--no-progress", action="store_true", help="no size line or progress bar")
     gen.set_defaults(func=_cmd_generate)
+    pm = sub.add_parser(
+        "predicted",
+        help="generate D_PM: a predictor's maps for every sample of a dataset (for the CN)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    pm.add_argument("--predictor", default="4cnet-nocn", help="registered predictor name")
+    pm.add_argument("--data", required=True, help="source dataset directory (D_MT)")
+    pm.add_argument("--out", required=True, help="D_PM directory")
+    pm.add_argument("--seed", type=int, default=0, help="sampling seed of the predictor")
+    pm.add_argument("--no-progress", action="store_true", help="no progress bar")
+    pm.set_defaults(func=_cmd_predicted)
     info = sub.add_parser("info", help="print a dataset's manifest summary")
     info.add_argument("dir", help="dataset directory")
     info.set_defaults(func=_cmd_info)

@@ -1,0 +1,1 @@
+"""Training entry points: ``fourcnet train cmtp|reg|mpn|cn|aem|taem``."""

@@ -1,0 +1,160 @@
+"""``fourcnet train NET``: train one network and write its weights + sidecar.
+
+Order: ``cmtp`` (trajectory encoder) first, then ``reg`` / ``aem`` / ``taem`` / ``mpn`` (which
+use the frozen trajectory encoder; ``mpn --variant 4cnet`` also uses unet-reg), then
+``data predicted`` (D_PM from the MPN) and ``cn``. Weights go to
+``assets/weights/<name>_<preset>.safetensors``; run folders (checkpoints, loss curves) to
+``runs/out/train/<net>_<preset>/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import shutil
+import time
+from pathlib import Path
+
+import torch
+
+from predictor.models import config_dict, get_preset, n_params
+from predictor.train.data import ArrayData
+from predictor.train.loop import TrainConfig
+from predictor.weights import WEIGHTS_DIR, save_weights
+
+NETS = ("cmtp", "reg", "mpn", "cn", "aem", "taem")
+
+
+def add_train_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``train`` to the ``fourcnet`` command."""
+    p = sub.add_parser("train", help="train a network (cmtp, reg, mpn, cn, aem, taem)")
+    p.add_argument("net", choices=NETS)
+    p.add_argument("--preset", default="small", choices=("small", "paper"))
+    p.add_argument("--data", default="data/small", help="dataset folder (fourcnet data generate)")
+    p.add_argument("--pm-data", default="data/small-pm", help="D_PM folder (for cn)")
+    p.add_argument("--steps", type=int, default=None, help="optimiser steps")
+    p.add_argument("--batch", type=int, default=None)
+    p.add_argument("--lr", type=float, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--minutes", type=float, default=0.0, help="wall-clock limit (0 = none)")
+    p.add_argument("--no-bf16", action="store_true", help="train in fp32")
+    p.add_argument(
+        "--variant",
+        default="4cnet",
+        choices=("4cnet", "paper"),
+        help="mpn: 4cnet (refines a unet-reg prior) or paper (the paper's recipe)",
+    )
+    p.add_argument("--loss", default=None, help="mpn distance: lpips-sobel, mse, pseudo-huber")
+    p.add_argument("--run-dir", default=None)
+    p.add_argument("--resume", action="store_true", help="continue from the run's checkpoint")
+    p.add_argument("--weights-dir", default=str(WEIGHTS_DIR))
+    p.add_argument("--limit", type=int, default=None, help="use only the first N samples")
+    p.set_defaults(func=run_train)
+
+
+DEFAULTS = {  # steps, batch, lr per network for the small preset
+    "cmtp": (3000, 64, 1e-3),
+    "reg": (4000, 32, 5e-4),
+    "mpn": (6000, 32, 2e-4),
+    "cn": (2500, 32, 5e-4),
+    "aem": (3000, 32, 5e-4),
+    "taem": (3000, 32, 5e-4),
+}
+
+
+def run_train(ns: argparse.Namespace) -> int:
+    """Train ``ns.net`` and write its weights; return the exit code."""
+    from predictor.data.store import MapDataset
+    from predictor.learned import load_traj_encoder
+
+    preset = get_preset(ns.preset)
+    steps, batch, lr = DEFAULTS[ns.net]
+    cfg = TrainConfig(
+        steps=ns.steps or steps,
+        batch=ns.batch or batch,
+        lr=ns.lr or lr,
+        seed=ns.seed,
+        bf16=not ns.no_bf16,
+        max_minutes=ns.minutes,
+    )
+    name = {
+        "cmtp": "traj_encoder",
+        "reg": "unet_reg",
+        "cn": "cn",
+        "aem": "aem",
+        "taem": "taem",
+        "mpn": "mpn" if ns.variant == "4cnet" else "mpn_paper",
+    }[ns.net]
+    run_dir = Path(ns.run_dir or f"runs/out/train/{name}_{ns.preset}")
+    wdir = Path(ns.weights_dir)
+    torch.manual_seed(ns.seed)
+    src = ns.pm_data if ns.net == "cn" else ns.data
+    train_ds = MapDataset(src, "train")
+    data = ArrayData.from_dataset(train_ds, ns.limit)
+    val = ArrayData.from_dataset(MapDataset(src, "test"), 1000)
+    meta = {
+        "preset": ns.preset,
+        "dataset": train_ds.manifest.get("version"),
+        "dataset_key": train_ds.manifest.get("key"),
+        "train": dataclasses.asdict(cfg),
+        "samples": len(data),
+        "machine": platform.processor() or platform.machine(),
+    }
+    t0 = time.time()
+    if ns.net == "cmtp":
+        from predictor.train import cmtp
+
+        net, metrics, tr = cmtp.train(data, val, preset, cfg, run_dir, ns.resume)
+        config = config_dict(preset.encoder)
+        metrics.pop("encoder", None)
+    else:
+        traj, _ = load_traj_encoder(ns.preset, wdir)
+        if ns.net == "reg":
+            from predictor.train.regression import train_reg
+
+            net, tr = train_reg(data, preset, traj, cfg, run_dir, ns.resume)
+            config = config_dict(preset.reg)
+        elif ns.net in ("aem", "taem"):
+            from predictor.train.regression import train_aem
+
+            net, tr = train_aem(data, preset, traj, cfg, run_dir, ns.net == "taem", ns.resume)
+            config = config_dict(dataclasses.replace(preset.aem, trajectory=ns.net == "taem"))
+        elif ns.net == "mpn":
+            from predictor.learned import _load
+            from predictor.models import RegConfig
+            from predictor.train.mpn import train_mpn
+
+            mcfg = dataclasses.replace(preset.mpn, prior=ns.variant == "4cnet")
+            reg = None
+            if mcfg.prior:
+                reg, _ = _load(
+                    "unet_reg", ns.preset, lambda c: c.build(traj.token_dim), RegConfig, wdir
+                )
+            loss = ns.loss or ("mse" if ns.variant == "4cnet" else "lpips-sobel")
+            _, net, tr = train_mpn(data, preset, mcfg, traj, cfg, run_dir, loss, reg, ns.resume)
+            config = config_dict(mcfg)
+            meta["loss"] = loss
+        else:
+            from predictor.train.cn import train_cn
+
+            net, tr = train_cn(data, preset, cfg, run_dir, resume=ns.resume)
+            config = config_dict(preset.cn)
+        metrics = {}
+    meta.update(
+        {
+            "steps": tr.step,
+            "wall_time_s": tr.elapsed(),
+            "params": n_params(net),
+            "final_loss": tr.history[-1]["loss"] if tr.history else None,
+            "held_out": metrics,
+        }
+    )
+    side = save_weights(net, wdir / f"{name}_{ns.preset}", config, meta)
+    shutil.copy(run_dir / "loss.png", wdir / f"{name}_{ns.preset}_loss.png")
+    print(
+        f"wrote {side.with_suffix('.safetensors')} ({n_params(net) / 1e6:.2f} M params, "
+        f"{tr.step} steps, {time.time() - t0:.0f} s); metrics {json.dumps(metrics)}"
+    )
+    return 0

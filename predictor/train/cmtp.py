@@ -1,0 +1,86 @@
+"""Contrastive map-trajectory pretraining (CMTP, paper Sec. IV.B.1 and VI.A, Eq. 7).
+
+A map encoder sees the ground-truth map, a trajectory encoder the binary trajectory image of
+the same sample; matching pairs in a batch are pulled together, the rest pushed apart, by a
+symmetric cross-entropy over cosine similarities divided by a temperature. Only the
+trajectory encoder is kept for inference. Samples with no other robots carry no trajectory
+and are left out.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from predictor.models import ModelPreset, config_dict
+from predictor.train.data import ArrayData
+from predictor.train.loop import TrainConfig, Trainer
+
+TEMPERATURE = 0.07
+
+
+def clip_loss(zm: torch.Tensor, zt: torch.Tensor, temperature: float = TEMPERATURE) -> torch.Tensor:
+    """Return Eq. 7: symmetric InfoNCE of L2-normalised map and trajectory embeddings."""
+    logits = zt @ zm.T / temperature
+    target = torch.arange(len(zm))
+    return 0.5 * (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target))
+
+
+@torch.no_grad()
+def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -> dict[str, float]:
+    """Return top-1/top-5 retrieval accuracy (trajectory -> map and map -> trajectory)."""
+    rng = np.random.default_rng(seed)
+    idx = np.flatnonzero(data.n_robots > 0)
+    idx = rng.choice(idx, size=min(n, len(idx)), replace=False)
+    b = data.sample(idx, rng, csp=data.trajectories.shape[1] - 1)
+    map_enc.eval()
+    traj_enc.eval()
+    zm = torch.cat([map_enc(b["truth"][i : i + 100])[0] for i in range(0, len(idx), 100)])
+    zt = torch.cat([traj_enc(b["traj"][i : i + 100])[0] for i in range(0, len(idx), 100)])
+    map_enc.train()
+    traj_enc.train()
+    sim = zt @ zm.T
+    target = torch.arange(len(idx))
+    out = {}
+    for name, s in (("traj_to_map", sim), ("map_to_traj", sim.T)):
+        rank = (s > s[target, target][:, None]).sum(1)
+        out[f"{name}_top1"] = float((rank < 1).float().mean())
+        out[f"{name}_top5"] = float((rank < 5).float().mean())
+    out["chance_top1"] = 1.0 / len(idx)
+    return out
+
+
+def train(
+    train_data: ArrayData,
+    val_data: ArrayData,
+    preset: ModelPreset,
+    cfg: TrainConfig,
+    run_dir: Path,
+    resume: bool = False,
+    progress: bool = True,
+):
+    """Train both encoders; return ``(traj_encoder, metrics, trainer)``."""
+    torch.manual_seed(cfg.seed)
+    map_enc = preset.encoder.build(1)
+    traj_enc = preset.encoder.build(1)
+    tr = Trainer("cmtp", {"map": map_enc, "traj": traj_enc}, cfg, run_dir)
+    if resume:
+        tr.resume()
+    pool = np.flatnonzero(train_data.n_robots > 0)
+
+    def step() -> float:
+        idx = tr.rng.choice(pool, size=cfg.batch, replace=False)
+        b = train_data.sample(idx, tr.rng)
+        with tr.autocast():
+            zm, _ = map_enc(b["truth"])
+            zt, _ = traj_enc(b["traj"])
+            loss = clip_loss(zm.float(), zt.float())
+        return tr.optimise(loss)
+
+    tr.run(step, lambda: retrieval(map_enc, traj_enc, val_data, 300), progress)
+    metrics = retrieval(map_enc, traj_enc, val_data, 1000)
+    traj_enc.eval()
+    return traj_enc, {**metrics, "encoder": config_dict(preset.encoder)}, tr

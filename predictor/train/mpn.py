@@ -1,0 +1,93 @@
+"""Consistency training of the map prediction network (paper Sec. VI.B, Eq. 9-13).
+
+The online U-Net learns by consistency training against its EMA target (rate mu(k)) over a
+Karras sigma grid whose size N(k) grows from 2 to 101 boundaries. Conditions: the observed
+image and mask in [-1, 1] (and, for the shipped ``4cnet`` variant, a frozen unet-reg
+prediction); trajectory tokens from the frozen CMTP trajectory encoder.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import torch
+
+from predictor.consistency import Denoiser, ct_loss, ema_update, mu_schedule, n_schedule
+from predictor.losses import make_loss
+from predictor.models import ModelPreset, MPNConfig
+from predictor.train.data import ArrayData, to_signed
+from predictor.train.loop import TrainConfig, Trainer
+from predictor.train.regression import reg_forward
+
+
+def mpn_cond(b: dict[str, torch.Tensor], prior: torch.Tensor | None) -> torch.Tensor:
+    """Return the condition channels: observed image and mask in [-1, 1] (+ prior)."""
+    obs = torch.where(b["mask"] > 0.5, to_signed(b["observed"]), torch.zeros_like(b["mask"]))
+    parts = [obs, to_signed(b["mask"])]
+    if prior is not None:
+        parts.append(to_signed(prior))
+    return torch.cat(parts, 1)
+
+
+def train_mpn(
+    train_data: ArrayData,
+    preset: ModelPreset,
+    mcfg: MPNConfig,
+    traj_enc,
+    cfg: TrainConfig,
+    run_dir: Path,
+    loss: str = "lpips-sobel",
+    reg_net=None,
+    resume: bool = False,
+    progress: bool = True,
+):
+    """Train the MPN; return ``(online denoiser, ema target, trainer)``."""
+    torch.manual_seed(cfg.seed)
+    if mcfg.prior and reg_net is None:
+        raise ValueError("an MPN with prior=True needs the trained unet-reg (reg_net)")
+    online = Denoiser(mcfg.build(traj_enc.token_dim))
+    target = copy.deepcopy(online)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    distance = make_loss(loss)
+    tr = Trainer("mpn", {"online": online}, cfg, run_dir, extra_state={"target": target})
+    if resume:
+        tr.resume()
+    traj_enc.eval()
+
+    def progress_fraction() -> float:
+        # The N(k) / mu(k) curriculum runs over the whole budget: steps, or wall minutes when
+        # a time limit is set, whichever ends first.
+        frac = tr.step / cfg.steps
+        if cfg.max_minutes > 0:
+            frac = max(frac, tr.elapsed() / (60 * cfg.max_minutes))
+        return min(frac, 1.0)
+
+    def step() -> float:
+        idx = tr.rng.integers(0, len(train_data), cfg.batch)
+        b = train_data.sample(idx, tr.rng)
+        with torch.no_grad():
+            _, tokens = traj_enc(b["traj"])
+            prior = reg_forward(reg_net, traj_enc, b) if mcfg.prior else None
+        frac = progress_fraction()
+        n_bound = n_schedule(round(1000 * frac), 1000)
+        with tr.autocast():
+            value = ct_loss(
+                online,
+                target,
+                to_signed(b["truth"]),
+                mpn_cond(b, prior),
+                tokens,
+                n_bound,
+                distance,
+                tr.gen,
+            )
+        out = tr.optimise(value, {"N": float(n_bound)})
+        ema_update(target, online, mu_schedule(round(1000 * frac), 1000))
+        return out
+
+    tr.run(step, progress=progress)
+    online.eval()
+    target.eval()
+    return online, target, tr

@@ -1,0 +1,117 @@
+"""Direct regressors: ``unet-reg`` (full map) and AEM / T-AEM (fixed window, paper ref [14]).
+
+Both predict the map image in [0, 1] and are trained with MSE on the cells to predict (the
+unobserved ones); observed cells are given. The trajectory encoder is frozen (CMTP).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from predictor.models import ModelPreset
+from predictor.train.data import ArrayData
+from predictor.train.loop import TrainConfig, Trainer
+
+
+def reg_forward(net, traj_enc, b: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Return unet-reg's map in [0, 1] with observed cells re-imposed."""
+    with torch.no_grad():
+        _, tokens = traj_enc(b["traj"])
+    out = torch.sigmoid(net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float())
+    return torch.where(b["mask"] > 0.5, b["observed"], out)
+
+
+def masked_mse(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
+    """Return the mean squared error over ``region`` cells (1 = counted)."""
+    return ((pred - truth) ** 2 * region).sum() / region.sum().clamp_min(1.0)
+
+
+def train_reg(
+    train_data: ArrayData,
+    preset: ModelPreset,
+    traj_enc,
+    cfg: TrainConfig,
+    run_dir: Path,
+    resume: bool = False,
+    progress: bool = True,
+):
+    """Train unet-reg; return ``(net, trainer)``."""
+    torch.manual_seed(cfg.seed)
+    net = preset.reg.build(traj_enc.token_dim)
+    traj_enc.eval()
+    tr = Trainer("unet-reg", {"net": net}, cfg, run_dir)
+    if resume:
+        tr.resume()
+
+    def step() -> float:
+        idx = tr.rng.integers(0, len(train_data), cfg.batch)
+        b = train_data.sample(idx, tr.rng)
+        with tr.autocast():
+            pred = reg_forward(net, traj_enc, b)
+            loss = masked_mse(pred.float(), b["truth"], 1 - b["mask"])
+        return tr.optimise(loss)
+
+    tr.run(step, progress=progress)
+    net.eval()
+    return net, tr
+
+
+def random_windows(
+    b: dict[str, torch.Tensor], window: int, rng: np.random.Generator
+) -> dict[str, torch.Tensor]:
+    """Return window crops of a batch, each placed on a random unobserved cell."""
+    n, _, s, _ = b["truth"].shape
+    out: dict[str, list[torch.Tensor]] = {k: [] for k in ("truth", "observed", "mask")}
+    for i in range(n):
+        un = np.argwhere(b["mask"][i, 0].numpy() < 0.5)
+        if len(un):
+            r, c = un[rng.integers(len(un))]
+        else:
+            r, c = rng.integers(0, s, 2)
+        r0 = int(np.clip(r - window // 2, 0, s - window))
+        c0 = int(np.clip(c - window // 2, 0, s - window))
+        for k in out:
+            out[k].append(b[k][i, :, r0 : r0 + window, c0 : c0 + window])
+    return {k: torch.stack(v) for k, v in out.items()}
+
+
+def train_aem(
+    train_data: ArrayData,
+    preset: ModelPreset,
+    traj_enc,
+    cfg: TrainConfig,
+    run_dir: Path,
+    trajectory: bool,
+    resume: bool = False,
+    progress: bool = True,
+):
+    """Train AEM (or T-AEM with ``trajectory``); return ``(net, trainer)``."""
+    torch.manual_seed(cfg.seed)
+    acfg = preset.aem
+    embed_dim = preset.encoder.embed_dim if trajectory else 0
+    net = type(acfg)(acfg.window, acfg.width, trajectory).build(embed_dim)
+    tr = Trainer("taem" if trajectory else "aem", {"net": net}, cfg, run_dir)
+    if resume:
+        tr.resume()
+    traj_enc.eval()
+
+    def step() -> float:
+        idx = tr.rng.integers(0, len(train_data), cfg.batch)
+        b = train_data.sample(idx, tr.rng)
+        emb = None
+        if trajectory:
+            with torch.no_grad():
+                emb, _ = traj_enc(b["traj"])
+        w = random_windows(b, acfg.window, tr.rng)
+        target = 1 - w["mask"]
+        with tr.autocast():
+            pred = net(torch.cat([w["observed"], target], 1), emb).float()
+            loss = masked_mse(pred, w["truth"], target)
+        return tr.optimise(loss)
+
+    tr.run(step, progress=progress)
+    net.eval()
+    return net, tr
