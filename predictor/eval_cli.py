@@ -95,7 +95,7 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
     out = Path(ns.out)
     conds = evaluate.conditions(n_robots, csps)
     evaluate.write_csv(
-        res, ds.global_indices()[:n], {c: ix for c, ix, _ in conds}, out / "samples.csv"
+        res, ds.global_indices[:n], {c: ix for c, ix, _ in conds}, out / "samples.csv"
     )
     sig = evaluate.significance(res, ns.reference)
     table = evaluate.markdown_table(res, sig, "unobserved")

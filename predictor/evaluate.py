@@ -165,7 +165,9 @@ def markdown_table(res: EvalResult, sig: dict[str, Any], region: str = "unobserv
             cells = []
             for c in cols:
                 v = vals.get(c, np.array([np.nan]))
-                cells.append(f"{np.nanmean(v):.4g} ± {np.nanstd(v):.3g}")
+                v = v[np.isfinite(v)]
+                # Undefined everywhere (e.g. VTS without trajectories) is shown as a dash.
+                cells.append(f"{v.mean():.4g} ± {v.std():.3g}" if len(v) else "—")
             lines.append(
                 f"| {cond} | {m} | {res.thresholds.get(m, float('nan')):.2f} | "
                 f"{res.seconds_per_sample.get(m, float('nan')):.4f} | " + " | ".join(cells) + " |"

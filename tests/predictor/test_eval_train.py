@@ -1,0 +1,101 @@
+"""End to end on a tiny dataset: fourcnet eval / build-db / train, checkpoints and NaN stop."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from predictor.data import DataPreset, generate
+from predictor.learned import RegressionPredictor
+from predictor.train.loop import TrainConfig, Trainer, TrainingDiverged
+from testbed.cli import main
+
+TINY = DataPreset(name="tiny", cells=32, world_size=7.5, count=24, shard_size=8, samples_per_map=2)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("evaldata") / "tiny"
+    generate(out, TINY, seed=5, workers=1, progress=False)
+    return out
+
+
+def test_eval_writes_table_csv_stats_and_figure(data, tmp_path, capsys):
+    db = tmp_path / "db.npz"
+    assert main(["build-db", "--data", str(data), "--out", str(db)]) == 0
+    out = tmp_path / "eval"
+    code = main(
+        [
+            "eval",
+            "--methods",
+            "npe,inpaint,inpaint-ns",
+            "--data",
+            str(data),
+            "--split",
+            "all",
+            "--reference",
+            "inpaint",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--figure-samples",
+            "3",
+        ]
+    )
+    assert code == 0
+    table = (out / "table.md").read_text()
+    for m in ("npe", "inpaint", "inpaint-ns"):
+        assert f"| {m} |" in table
+    assert "CSP 25%" in table and "CSP 100%" in table and "Wilcoxon" in table
+    rows = list(csv.DictReader(open(out / "samples.csv")))
+    n_single = sum(1 for r in rows if r["condition"] == "1 robot") // 3
+    n_multi = sum(1 for r in rows if r["condition"].endswith("CSP 25%")) // 3
+    assert n_single + n_multi == 24
+    assert len(rows) == 3 * (n_single + 3 * n_multi)
+    vals = {
+        r["method"]: float(r["mse_unobserved"])
+        for r in rows
+        if r["sample"] == rows[0]["sample"] and r["condition"] == rows[0]["condition"]
+    }
+    assert all(v >= 0 for v in vals.values())
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["friedman"] and stats["reference"] == "inpaint"
+    assert (out / "figure.png").stat().st_size > 1000
+
+
+def test_train_cmtp_then_reg_writes_loadable_weights_and_resumes(data, tmp_path):
+    w = tmp_path / "weights"
+    common = ["--data", str(data), "--weights-dir", str(w), "--batch", "4", "--no-bf16"]
+    assert main(["train", "cmtp", "--steps", "2", "--run-dir", str(tmp_path / "c"), *common]) == 0
+    side = json.loads((w / "traj_encoder_small.json").read_text())
+    assert side["steps"] == 2 and "traj_to_map_top1" in side["held_out"]
+    assert main(["train", "reg", "--steps", "2", "--run-dir", str(tmp_path / "r"), *common]) == 0
+    assert (w / "unet_reg_small_loss.png").is_file()
+    # Resume: a second run continues from the checkpoint to the larger budget.
+    assert (
+        main(
+            ["train", "reg", "--steps", "3", "--resume", "--run-dir", str(tmp_path / "r"), *common]
+        )
+        == 0
+    )
+    assert json.loads((w / "unet_reg_small.json").read_text())["steps"] == 3
+    p = RegressionPredictor(resolution=7.5 / 32, root=w)
+    obs = np.zeros((2, 32, 32), np.float32)
+    mask = np.zeros((2, 32, 32), bool)
+    mask[:, :10] = True
+    obs[mask] = 0.3
+    out = p.predict(obs, mask, np.zeros_like(obs))
+    assert out.image.shape == (2, 32, 32) and np.all(out.image[mask] == 0.3)
+    assert np.isfinite(out.image).all()
+
+
+def test_nan_loss_stops_training(tmp_path):
+    net = torch.nn.Linear(2, 1)
+    tr = Trainer("t", {"net": net}, TrainConfig(steps=5), tmp_path)
+    with pytest.raises(TrainingDiverged, match="loss is nan at step 0"):
+        tr.optimise(net(torch.zeros(1, 2)).sum() * float("nan"))
