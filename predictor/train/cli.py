@@ -55,13 +55,68 @@ def add_train_commands(sub: argparse._SubParsersAction) -> None:
 
 
 DEFAULTS = {  # steps, batch, lr per network for the small preset
-    "cmtp": (3000, 64, 1e-3),
+    "cmtp": (3000, 64, 3e-4),
     "reg": (4000, 32, 5e-4),
     "mpn": (6000, 32, 2e-4),
     "cn": (2500, 32, 5e-4),
     "aem": (3000, 32, 5e-4),
     "taem": (3000, 32, 5e-4),
 }
+
+
+THRESHOLDS = tuple(round(0.4 + 0.05 * i, 2) for i in range(11))  # 0.40 ... 0.90
+CALIBRATION_SAMPLES = 200
+
+
+def _predictor(ns: argparse.Namespace, name: str, wdir: Path):
+    from predictor import learned
+
+    res = 15.0 / get_preset(ns.preset).cells
+    if name == "unet_reg":
+        return learned.RegressionPredictor(ns.preset, res, ns.seed, wdir)
+    if name in ("aem", "taem"):
+        return learned.AEMPredictor(name == "taem", ns.preset, res, ns.seed, wdir)
+    return learned.FourCNet("4cnet" if name == "mpn" else "4cnet-paper", ns.preset, res,
+                            ns.seed, use_cn=False, root=wdir)
+
+
+def _val_predictions(ns, name, val: ArrayData, wdir: Path):
+    import numpy as np
+
+    n = min(CALIBRATION_SAMPLES, len(val))
+    idx = np.arange(n)
+    truth = val.truth[idx].astype(np.float32) / 255.0
+    mask = val.observed[idx]
+    traj = val.trajectories[idx, -1].astype(np.float32)
+    pred = _predictor(ns, name, wdir).predict(np.where(mask, truth, 0.0), mask, traj)
+    return pred.image, truth, mask, traj
+
+
+def calibrate(ns, name: str, val: ArrayData, wdir: Path) -> tuple[float, float]:
+    """Return the obstacle threshold maximising mean OIOU on unobserved validation cells.
+
+    Every learned method gets the same procedure (0.40 ... 0.90 in steps of 0.05, the first
+    200 validation samples); the threshold is stored in its sidecar and used everywhere.
+    """
+    import numpy as np
+
+    from predictor import metrics
+
+    img, truth, mask, _ = _val_predictions(ns, name, val, wdir)
+    scores = [float(np.nanmean(metrics.oiou(img, truth, ~mask, t))) for t in THRESHOLDS]
+    best = int(np.argmax(scores))
+    return THRESHOLDS[best], scores[best]
+
+
+def held_out(ns, name: str, val: ArrayData, wdir: Path, threshold: float) -> dict:
+    """Return mean held-out metrics (unobserved region) at the calibrated threshold."""
+    import numpy as np
+
+    from predictor import metrics
+
+    img, truth, mask, traj = _val_predictions(ns, name, val, wdir)
+    vals = metrics.evaluate(img, truth, mask, traj, threshold)
+    return {k: float(np.nanmean(v)) for k, v in vals.items() if k.endswith("unobserved")}
 
 
 def run_train(ns: argparse.Namespace) -> int:
@@ -151,7 +206,19 @@ def run_train(ns: argparse.Namespace) -> int:
             "held_out": metrics,
         }
     )
+    if ns.net == "mpn":
+        # Sampling defaults the predictor reads from the sidecar: the shipped variant averages
+        # 4 one-step samples (the mean estimates the conditional mean, the spread is kept as a
+        # sampled uncertainty); the paper variant samples in 4 steps (paper: 30; see
+        # docs/training.md for quality against steps).
+        meta.update({"steps_default": 1, "samples_default": 4} if ns.variant == "4cnet"
+                    else {"steps_default": 4, "samples_default": 1})
     side = save_weights(net, wdir / f"{name}_{ns.preset}", config, meta)
+    if ns.net in ("reg", "mpn", "aem", "taem"):
+        meta["threshold"], meta["threshold_oiou"] = calibrate(ns, name, val, wdir)
+        meta["held_out"] = {**metrics, **held_out(ns, name, val, wdir, meta["threshold"])}
+        side = save_weights(net, wdir / f"{name}_{ns.preset}", config, meta)
+        metrics = meta["held_out"]
     shutil.copy(run_dir / "loss.png", wdir / f"{name}_{ns.preset}_loss.png")
     print(
         f"wrote {side.with_suffix('.safetensors')} ({n_params(net) / 1e6:.2f} M params, "

@@ -31,9 +31,16 @@ def clip_loss(zm: torch.Tensor, zt: torch.Tensor, temperature: float = TEMPERATU
 
 @torch.no_grad()
 def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -> dict[str, float]:
-    """Return top-1/top-5 retrieval accuracy (trajectory -> map and map -> trajectory)."""
+    """Return top-1/top-5 retrieval accuracy (trajectory -> map and map -> trajectory).
+
+    One sample per map: samples of the same map share its ground truth, so duplicates would
+    tie with the true match.
+    """
     rng = np.random.default_rng(seed)
     idx = np.flatnonzero(data.n_robots > 0)
+    if data.map_id is not None:
+        _, first = np.unique(data.map_id[idx], return_index=True)
+        idx = idx[np.sort(first)]
     idx = rng.choice(idx, size=min(n, len(idx)), replace=False)
     b = data.sample(idx, rng, csp=data.trajectories.shape[1] - 1)
     map_enc.eval()

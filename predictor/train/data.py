@@ -12,13 +12,14 @@ import torch
 class ArrayData:
     """Samples as arrays: ``truth`` uint8 [N,S,S] (image x 255), ``observed`` bool [N,S,S],
     ``trajectories`` bool [N,C,S,S] (one per CSP), ``n_robots`` [N], optional ``predicted``
-    uint8 [N,S,S] (D_PM)."""
+    uint8 [N,S,S] (D_PM) and ``map_id`` [N] (samples of one map share their ground truth)."""
 
     truth: np.ndarray
     observed: np.ndarray
     trajectories: np.ndarray
     n_robots: np.ndarray
     predicted: np.ndarray | None = None
+    map_id: np.ndarray | None = None
 
     @classmethod
     def from_dataset(cls, ds, limit: int | None = None) -> ArrayData:
@@ -35,6 +36,7 @@ class ArrayData:
             trajectories=np.asarray(b["trajectories"], bool),
             n_robots=np.asarray(b["n_robots"]),
             predicted=None if pred is None else np.asarray(pred),
+            map_id=np.asarray(b["map_id"]) if "map_id" in b else None,
         )
 
     def __len__(self) -> int:
