@@ -36,9 +36,9 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet data generate --preset small --out data/small
 	$(VENV)/bin/fourcnet train cmtp --minutes 6
 	$(VENV)/bin/fourcnet train reg --minutes 12
-	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 18
+	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 12
 	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-nocn --data data/small --out data/small-pm
-	$(VENV)/bin/fourcnet train cn --minutes 6
-	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 18
-	$(VENV)/bin/fourcnet train aem --minutes 6
-	$(VENV)/bin/fourcnet train taem --minutes 6
+	$(VENV)/bin/fourcnet train cn --minutes 5
+	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12
+	$(VENV)/bin/fourcnet train aem --minutes 4
+	$(VENV)/bin/fourcnet train taem --minutes 4

@@ -61,15 +61,23 @@ class Denoiser(nn.Module):
 
     ``cond`` channels (observed image, mask, optionally a regression prior) are concatenated to
     the scaled noisy map before the inner net; ``tokens`` are the trajectory encoder's output.
+    With ``residual``, the last cond channel is a prior p and the model refines it:
+    f = p + c_skip (x - p) + c_out F, which keeps f(x, sigma_min) = x and starts (F = 0) at
+    the prior at large sigma.
     """
 
     def __init__(
-        self, net: nn.Module, sigma_data: float = SIGMA_DATA, sigma_min: float = SIGMA_MIN
+        self,
+        net: nn.Module,
+        sigma_data: float = SIGMA_DATA,
+        sigma_min: float = SIGMA_MIN,
+        residual: bool = False,
     ) -> None:
         super().__init__()
         self.net = net
         self.sigma_data = sigma_data
         self.sigma_min = sigma_min
+        self.residual = residual
 
     def forward(
         self,
@@ -83,6 +91,9 @@ class Denoiser(nn.Module):
             c[:, None, None, None] for c in scalings(sigma, self.sigma_data, self.sigma_min)
         )
         f = self.net(torch.cat([x * c_in, cond], dim=1), sigma, tokens)
+        if self.residual:
+            prior = cond[:, -1:]
+            return prior + c_skip * (x - prior) + c_out * f.float()
         return c_skip * x + c_out * f.float()
 
 

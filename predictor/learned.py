@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from predictor.base import Prediction, check_batch
-from predictor.consistency import Denoiser, sample, sample_steps
+from predictor.consistency import sample, sample_steps
 from predictor.models import (
     AEMConfig,
     CNConfig,
@@ -156,7 +156,7 @@ class FourCNet(_Learned):
         stem = "mpn_paper" if name == "4cnet-paper" else "mpn"
         self.traj, _ = load_traj_encoder(preset, root)
         self.mpn, rec = _load(
-            stem, preset, lambda c: Denoiser(c.build(self.traj.token_dim)), MPNConfig, root
+            stem, preset, lambda c: c.denoiser(self.traj.token_dim), MPNConfig, root
         )
         self.prior_net = None
         if rec["config"].get("prior"):

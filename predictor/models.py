@@ -52,6 +52,14 @@ class MPNConfig:
     """Normalisation in the conv blocks: group or batch."""
     prior: bool = False
     """Condition on (and refine) a frozen regression prediction; False = the paper's MPN."""
+    residual: bool = False
+    """With a prior: predict the residual from it (the model starts at the prior)."""
+
+    def denoiser(self, token_dim: int):
+        """Return the consistency model (Denoiser) around a fresh inner U-Net."""
+        from predictor.consistency import Denoiser
+
+        return Denoiser(self.build(token_dim), residual=self.prior and self.residual)
 
     def build(self, token_dim: int) -> UNet:
         """Return the inner U-Net (input: noisy map + observed image + mask [+ prior])."""

@@ -146,6 +146,10 @@ class UNet(nn.Module):
             self.up.append(ConvBlock(2 * channels[i], channels[i], e, norm))
             cin = channels[i]
         self.out = nn.Conv2d(channels[0], out_channels, 1)
+        if sigma_embed:
+            # A consistency model's F starts at 0, so f starts at its boundary-condition skip.
+            nn.init.zeros_(self.out.weight)
+            nn.init.zeros_(self.out.bias)
         self.attn_levels = tuple(a for a in attn_levels if a < levels)
         make = (
             (lambda c: CrossAttention(c, token_dim, heads))

@@ -22,7 +22,7 @@ import torch
 from predictor.models import config_dict, get_preset, n_params
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig
-from predictor.weights import WEIGHTS_DIR, save_weights
+from predictor.weights import WEIGHTS_DIR, save_weights, sha256
 
 NETS = ("cmtp", "reg", "mpn", "cn", "aem", "taem")
 
@@ -152,7 +152,9 @@ def run_train(ns: argparse.Namespace) -> int:
     meta = {
         "preset": ns.preset,
         "dataset": train_ds.manifest.get("version"),
-        "dataset_key": train_ds.manifest.get("key"),
+        "dataset_manifest_sha256": sha256(Path(src) / "manifest.json"),
+        "dataset_seed": train_ds.manifest.get("seed"),
+        "dataset_count": train_ds.manifest.get("counts", {}).get("total"),
         "train": dataclasses.asdict(cfg),
         "samples": len(data),
         "machine": platform.processor() or platform.machine(),
@@ -181,7 +183,8 @@ def run_train(ns: argparse.Namespace) -> int:
             from predictor.models import RegConfig
             from predictor.train.mpn import train_mpn
 
-            mcfg = dataclasses.replace(preset.mpn, prior=ns.variant == "4cnet")
+            mcfg = dataclasses.replace(preset.mpn, prior=ns.variant == "4cnet",
+                                       residual=ns.variant == "4cnet")
             reg = None
             if mcfg.prior:
                 reg, _ = _load(
@@ -193,10 +196,18 @@ def run_train(ns: argparse.Namespace) -> int:
             meta["loss"] = loss
         else:
             from predictor.train.cn import train_cn
+            from predictor.weights import read_sidecar
 
-            net, tr = train_cn(data, preset, cfg, run_dir, resume=ns.resume)
+            # The CN judges the MPN's cells with the MPN's own calibrated threshold.
+            thr = float(read_sidecar(wdir / f"mpn_{ns.preset}").get("threshold", 0.8))
+            net, tr = train_cn(data, preset, cfg, run_dir, thr, resume=ns.resume)
             config = config_dict(preset.cn)
+            meta["mpn_threshold"] = thr
         metrics = {}
+        if ns.net == "cn":
+            from predictor.train.cn import cn_metrics
+
+            metrics = cn_metrics(net, val, meta["mpn_threshold"])
     meta.update(
         {
             "steps": tr.step,

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
+from scipy import ndimage, stats
 
 from predictor.models import ModelPreset
 from predictor.train.data import ArrayData
@@ -59,3 +61,45 @@ def train_cn(
     tr.run(step, progress=progress)
     net.eval()
     return net, tr
+
+
+def auroc(score: np.ndarray, positive: np.ndarray) -> float:
+    """Return the area under the ROC curve of ``score`` ranking ``positive`` cells first."""
+    score = np.asarray(score, np.float64).ravel()
+    positive = np.asarray(positive, bool).ravel()
+    n_pos, n_neg = positive.sum(), (~positive).sum()
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    ranks = stats.rankdata(score)
+    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
+
+
+@torch.no_grad()
+def cn_metrics(net, data: ArrayData, threshold: float = OBSTACLE, n: int = 300) -> dict[str, float]:
+    """Return the CN's held-out MSE (Eq. 14) and how well uncertainty ranks wrong cells.
+
+    AUROC of (1 - confidence) against "the prediction is wrong" on unobserved cells, next to
+    the same AUROC for a confidence-free baseline: distance to the nearest observed cell.
+    """
+    idx = np.arange(min(n, len(data)))
+    b = data.sample(idx, np.random.default_rng(0), csp=data.trajectories.shape[1] - 1)
+    target = correctness(b["predicted"], b["truth"], threshold)
+    conf = torch.cat(
+        [
+            net(
+                torch.cat(
+                    [b["predicted"][i : i + 50], b["traj"][i : i + 50], b["mask"][i : i + 50]], 1
+                )
+            )
+            for i in range(0, len(idx), 50)
+        ]
+    )
+    un = (b["mask"] < 0.5).numpy()
+    wrong = (target < 0.5).numpy()
+    dist = np.stack([ndimage.distance_transform_edt(u[0]) for u in un])[:, None]
+    return {
+        "cn_mse": float(((conf - target) ** 2).mean()),
+        "wrong_share_unobserved": float(wrong[un].mean()),
+        "auroc_uncertainty": auroc(1 - conf.numpy()[un], wrong[un]),
+        "auroc_distance_baseline": auroc(dist[un], wrong[un]),
+    }

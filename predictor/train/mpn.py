@@ -13,7 +13,7 @@ from pathlib import Path
 
 import torch
 
-from predictor.consistency import Denoiser, ct_loss, ema_update, mu_schedule, n_schedule
+from predictor.consistency import ct_loss, ema_update, mu_schedule, n_schedule
 from predictor.losses import make_loss
 from predictor.models import ModelPreset, MPNConfig
 from predictor.train.data import ArrayData, to_signed
@@ -46,7 +46,7 @@ def train_mpn(
     torch.manual_seed(cfg.seed)
     if mcfg.prior and reg_net is None:
         raise ValueError("an MPN with prior=True needs the trained unet-reg (reg_net)")
-    online = Denoiser(mcfg.build(traj_enc.token_dim))
+    online = mcfg.denoiser(traj_enc.token_dim)
     target = copy.deepcopy(online)
     for p in target.parameters():
         p.requires_grad_(False)

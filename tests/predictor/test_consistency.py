@@ -106,3 +106,18 @@ def test_losses_on_known_cases():
     ramp = torch.arange(8.0).repeat(8, 1)[None, None]
     # Sobel x of a unit ramp is 8 in the interior (replicate padding halves it at the edges).
     assert sobel_edges(ramp)[0, 0, 3, 3].item() == pytest.approx(8.0, rel=1e-4)
+
+
+def test_residual_denoiser_starts_at_the_prior_and_keeps_the_boundary_condition():
+    from predictor.models import MPNConfig
+
+    torch.manual_seed(0)
+    d = MPNConfig(channels=(8, 8, 16), attn_levels=(1,), prior=True, residual=True).denoiser(16)
+    x = torch.randn(2, 1, 16, 16)
+    cond = torch.rand(2, 3, 16, 16) * 2 - 1  # observed, mask, prior (last channel)
+    tokens = torch.randn(2, 4, 16)
+    # F starts at zero, so at large sigma the estimate is (almost exactly) the prior ...
+    out = d(x, torch.full((2,), SIGMA_MAX), cond, tokens)
+    torch.testing.assert_close(out, cond[:, -1:], atol=1e-3, rtol=0)
+    # ... and f(x, sigma_min) = x still holds.
+    torch.testing.assert_close(d(x, torch.full((2,), SIGMA_MIN), cond, tokens), x)

@@ -14,6 +14,7 @@ SMALL = TerrainConfig(size=(8.0, 8.0))
 
 
 def _small(tmp_path: Path, **kw) -> tuple[Trial, dict]:
+    kw.setdefault("predictor", "npe")
     cfg = TrialConfig(robots=2, terrain=SMALL, budget="high", **kw)
     trial = Trial(cfg, out_root=tmp_path)
     first_view = max(m.coverage() for m in trial.sim.maps)
