@@ -7,6 +7,7 @@ planning. A trial (``testbed.trial``) drives it with commands from per-robot pol
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,10 @@ class SimConfig:
 
     control_rate: float = 10.0
     """Control, scan and mapping rate in Hz (physics runs at 1 / world.timestep)."""
+    sensing_threads: int = 2
+    """Threads casting scans and updating maps in parallel (MuJoCo's ray casts and OpenCV
+    release the GIL); 1 = sequential. Results do not depend on it: each robot owns its map
+    and noise stream."""
     world: WorldConfig = WorldConfig()
     """The MuJoCo world."""
     mapping: MappingConfig = MappingConfig()
@@ -37,6 +42,7 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         check_range(type(self).__name__, "control_rate", self.control_rate, 0.1, 100.0)
+        check_range(type(self).__name__, "sensing_threads", self.sensing_threads, 1, 64)
 
     @property
     def lidar_range(self) -> float:
@@ -102,6 +108,11 @@ class TeamSim:
         self.contacts = np.zeros((n, 2), dtype=np.int64)  # ticks in contact: obstacle, robot
         self.tick_count = 0
         self.timers = Timers()
+        self._pool = (
+            ThreadPoolExecutor(cfg.sensing_threads, thread_name_prefix="sensing")
+            if cfg.sensing_threads > 1 and len(starts) > 1
+            else None
+        )
         self.scans: list[ScanFrame] = [self.world.scan(i, self.sense_rngs[i]) for i in range(n)]
         for i in range(n):
             self.maps[i].integrate(self.scans[i], self.sense_rngs[i])
@@ -140,8 +151,11 @@ class TeamSim:
         poses = self.poses()
         for i in range(self.n):
             self.energy[i].update(poses[i, :3])
-            self.scans[i] = self.world.scan(i, self.sense_rngs[i])
-            self.maps[i].integrate(self.scans[i], self.sense_rngs[i])
+        if self._pool is not None:
+            list(self._pool.map(self._sense, range(self.n)))
+        else:
+            for i in range(self.n):
+                self._sense(i)
         self.contacts += self.world.contacts() > 0
         t2 = time.perf_counter()
         self.timers.add("sensing", t2 - t1)
@@ -150,6 +164,17 @@ class TeamSim:
         self.comms.maybe_exchange(self.time, poses, self.active())
         self.timers.add("comms", time.perf_counter() - t2)
         self.tick_count += 1
+
+    def _sense(self, i: int) -> None:
+        """Scan robot ``i``'s LiDAR and add the scan to its map (its own RNG, its own map)."""
+        self.scans[i] = self.world.scan(i, self.sense_rngs[i])
+        self.maps[i].integrate(self.scans[i], self.sense_rngs[i])
+
+    def close(self) -> None:
+        """Stop the sensing threads (idempotent)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def team_coverage(self) -> float:
         """Return the share of the world observed by any robot, in [0, 1]."""

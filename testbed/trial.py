@@ -223,6 +223,7 @@ class Trial:
         finally:
             if bar is not None:
                 bar.close()
+            sim.close()
             log.close()
             if rec is not None:
                 rec.close()
