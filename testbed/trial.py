@@ -43,8 +43,9 @@ class TrialConfig:
     """Energy budget level: low, medium or high (see budget_for)."""
     budget_energy: float | None = None
     """Explicit per-robot energy budget (Eq. 1 units), overriding `budget`; None = use level."""
-    predictor: str = "npe"
-    """Map predictor by name (npe, oracle, and learned ones once trained)."""
+    predictor: str = "4cnet"
+    """Map predictor by name: 4cnet (shipped weights), 4cnet-nocn, 4cnet-paper, unet-reg,
+    aem, taem, npe, oracle, inpaint, inpaint-ns, db."""
     max_time: float = 600.0
     """Simulated seconds after which the trial stops even if budgets remain."""
     plan_period: float = 1.0

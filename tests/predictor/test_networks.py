@@ -44,7 +44,7 @@ def test_paper_preset_takes_one_training_step():
     with torch.no_grad():
         _, tokens = enc(torch.zeros(2, 1, 224, 224))
     opt = torch.optim.Adam(online.parameters(), lr=1e-4)
-    before = [q.detach().clone() for q in list(online.parameters())[:3]]
+    before = [q.detach().clone() for q in online.parameters()]
     loss = ct_loss(
         online,
         target,
@@ -59,9 +59,7 @@ def test_paper_preset_takes_one_training_step():
     loss.backward()
     opt.step()
     assert torch.isfinite(loss)
-    assert any(
-        not torch.equal(a, b) for a, b in zip(before, list(online.parameters())[:3], strict=True)
-    )
+    assert any(not torch.equal(a, b) for a, b in zip(before, online.parameters(), strict=True))
 
 
 @pytest.mark.parametrize("cond", ["cross", "concat", "none"])

@@ -1,0 +1,57 @@
+"""The shipped small-preset weights: they load, keep observed cells, and beat inpainting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from predictor import metrics, registry
+from predictor.data.presets import get_preset
+from predictor.data.samples import make_map_samples
+from predictor.learned import weights_path
+
+
+@pytest.fixture(scope="module")
+def fixed_set() -> dict[str, np.ndarray]:
+    """Return 24 seeded samples from maps no training set uses (seed 987654)."""
+    rows = [s for k in range(3) for s in make_map_samples(get_preset("small"), 987654, k)]
+    truth = np.stack([r["truth"] for r in rows]).astype(np.float32) / 255.0
+    mask = np.stack([r["observed"] for r in rows])
+    traj = np.stack([r["trajectories"][-1] for r in rows]).astype(np.float32)
+    return {"truth": truth, "mask": mask, "traj": traj, "obs": np.where(mask, truth, 0.0)}
+
+
+SHIPPED = ["unet-reg", "4cnet"]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
+    for stem in ("traj_encoder", "unet_reg", "mpn", "cn"):
+        assert weights_path(stem).is_file(), f"{weights_path(stem)} is not shipped"
+    f = fixed_set
+    pred = registry.make(name, None, resolution=15 / 64, seed=0).predict(f["obs"], f["mask"],
+                                                                         f["traj"])
+    base = registry.make("inpaint").predict(f["obs"], f["mask"], f["traj"])
+    np.testing.assert_array_equal(pred.image[f["mask"]], f["obs"][f["mask"]])
+    ours = np.nanmean(metrics.mse(pred.image, f["truth"], ~f["mask"]))
+    theirs = np.nanmean(metrics.mse(base.image, f["truth"], ~f["mask"]))
+    assert ours < theirs, f"{name}: MSE {ours:.0f} vs inpaint {theirs:.0f}"
+    if name == "4cnet":
+        assert pred.confidence is not None and pred.confidence.shape == f["truth"].shape
+        assert (pred.confidence[f["mask"]] == 1).all()
+        assert 0.0 <= pred.confidence.min() and pred.confidence.max() <= 1.0
+
+
+@pytest.mark.parametrize("name", ["4cnet", "4cnet-nocn", "4cnet-paper", "unet-reg", "aem",
+                                  "taem"])
+def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
+    from testbed.terrain import TerrainConfig
+    from testbed.trial import Trial, TrialConfig
+
+    cfg = TrialConfig(robots=2, predictor=name, budget="low", record=False, seed=1,
+                      terrain=TerrainConfig(size=(8.0, 8.0)))
+    s = Trial(cfg, tmp_path).run()
+    assert s["predictor"] == name and s["team_coverage"] > 5
+    assert s["timers"]["prediction"] > 0
+    for r in s["robots"]:
+        assert r["energy_used"] <= r["energy_budget"] + 0.15
