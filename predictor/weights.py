@@ -8,7 +8,6 @@ only finite numbers.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import tempfile
@@ -18,20 +17,13 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from testbed.runio import sha256_file as sha256
+
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "weights"
 
 
 class WeightsError(RuntimeError):
     """A weights file is missing, corrupt or does not match the network asked for."""
-
-
-def sha256(path: Path) -> str:
-    """Return the hex sha256 of a file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def save_weights(

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from testbed.runio import sha256_file
+
 GENERATOR_VERSION = "fourcnet-data/1"  # bump whenever the sampling algorithm or layout changes
 MANIFEST = "manifest.json"
 SHARD_RECORD = "shard.json"
@@ -99,15 +101,6 @@ def map_fields(n_csp: int) -> tuple[Field, ...]:
 
 
 PREDICTED_FIELDS = (Field("predicted", "uint8", "image"),)
-
-
-def sha256_file(path: Path) -> str:
-    """Return the hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def combined_sha256(files: Mapping[str, str]) -> str:
