@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import platform
 import tempfile
@@ -28,6 +27,7 @@ import numpy as np
 from predictor.data import MapDataset, generate, get_preset
 from predictor.data.presets import DataPreset, format_bytes
 from predictor.data.samples import explore, map_context, other_robots
+from testbed.runio import write_json_atomic
 
 
 def split_times(preset: DataPreset, maps: int, seed: int = 0) -> dict[str, float]:
@@ -114,8 +114,7 @@ def main() -> None:
             f"{r['full_projected_s'] / 60:>7.1f} min {format_bytes(r['full_expected_bytes']):>8}"
         )
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    write_json_atomic(out, results)
     print(f"wrote {out}")
 
 

@@ -10,7 +10,6 @@ one step with the mean of 4 and 8 samples; plus the wall time per sample.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import numpy as np
 from predictor import metrics
 from predictor.data.store import MapDataset
 from predictor.learned import FourCNet
+from testbed.runio import write_json_atomic
 
 SETTINGS = [(1, 1), (2, 1), (4, 1), (8, 1), (30, 1), (1, 4), (1, 8)]
 
@@ -59,8 +59,7 @@ def main() -> None:
                 f"{row['fsim']:>6.3f} {dt:>9.1f}"
             )
     path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"n": len(obs), "results": out}, indent=2) + "\n")
+    write_json_atomic(path, {"n": len(obs), "results": out})
     print(f"wrote {path}")
 
 

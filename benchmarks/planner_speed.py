@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import heapq
-import json
 import math
 import platform
 import statistics
@@ -35,6 +34,7 @@ from planner.frontiers import find_frontiers
 from planner.policy import ExplorationPolicy
 from planner.utility import Belief, cost_field, evaluate_frontiers
 from testbed.maps import Z_MAX, heights_to_image
+from testbed.runio import write_json_atomic
 
 CASES = (("15m-0.1m", 150, 0.1), ("15m-224", 224, 15.0 / 224), ("30m-450", 450, 30.0 / 450))
 SENSOR_RANGE = 3.0  # m, radius of each observed disc along the walk
@@ -224,8 +224,7 @@ def main() -> None:
         "target_cycle_ms_150": TARGET_CYCLE_MS,
         "rows": rows,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2))
+    write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
 
 

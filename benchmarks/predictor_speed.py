@@ -11,7 +11,6 @@ available. Target for ``small``: end-to-end under 150 ms per robot.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from predictor.consistency import sample, sample_steps
 from predictor.learned import FourCNet
 from predictor.train.mpn import mpn_cond
 from predictor.train.regression import reg_forward
+from testbed.runio import write_json_atomic
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -91,13 +91,7 @@ def main() -> None:
     for k in keys:
         print(f"{k:>30} {rows['batch_1'][k]:>9.1f} {rows['batch_6'][k]:>9.1f}")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(
-        json.dumps(
-            {"threads": torch.get_num_threads(), "samples": p.samples, "rows": rows}, indent=2
-        )
-        + "\n"
-    )
+    write_json_atomic(out, {"threads": torch.get_num_threads(), "samples": p.samples, "rows": rows})
     print(f"wrote {out}")
 
 

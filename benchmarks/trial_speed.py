@@ -10,12 +10,12 @@ planning (frontiers + utility + A*) and logging wall time, and planning per robo
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from testbed.runio import write_json_atomic
 from testbed.trial import Trial, TrialConfig
 
 STAGES = ("physics", "sensing", "comms", "prediction", "planning", "logging")
@@ -60,8 +60,7 @@ def main() -> None:
             f"{r['planning_ms_per_robot_cycle']:>14.1f}"
         )
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    write_json_atomic(out, results)
     print(f"wrote {out}")
 
 

@@ -12,13 +12,13 @@ arcs so contacts and terrain vary. Real-time factor = simulated seconds / wall s
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
+from testbed.runio import write_json_atomic
 from testbed.sim import SimConfig, TeamSim
 from testbed.starts import start_poses
 from testbed.terrain import TerrainConfig, generate_terrain
@@ -103,8 +103,7 @@ def main() -> None:
             f"{r['full_loop_sequential_sensing_rtf']:>22.1f}x"
         )
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    write_json_atomic(out, results)
     print(f"wrote {out}")
 
 
