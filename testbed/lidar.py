@@ -130,7 +130,7 @@ class LidarCaster:
             data,
             origin,
             dirs.reshape(-1),
-            None,
+            RAY_GROUPS,
             1,
             self.body_id,
             self._geomid,

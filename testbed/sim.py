@@ -7,7 +7,7 @@ planning. A trial (``testbed.trial``) drives it with commands from per-robot pol
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,10 +27,16 @@ class SimConfig:
 
     control_rate: float = 10.0
     """Control, scan and mapping rate in Hz (physics runs at 1 / world.timestep)."""
-    sensing_threads: int = 2
-    """Threads casting scans and updating maps in parallel (MuJoCo's ray casts and OpenCV
-    release the GIL); 1 = sequential. Results do not depend on it: each robot owns its map
-    and noise stream."""
+    sensing_threads: int = 0
+    """Threads casting the robots' scans in parallel (MuJoCo's ray casts release the GIL);
+    1 = sequential; 0 = auto: 1 for up to 3 robots, 2 above (``benchmarks/world_speed.py``
+    on 2 cores: a second thread slowed 3 robots by ~12 % and sped 6 robots up by ~10 %).
+    Results do not depend on it: each robot owns its map and noise stream."""
+    overlap_mapping: bool = True
+    """Integrate tick k's scans into the maps on a background thread while physics advances
+    to tick k+1 (``mj_step`` and OpenCV release the GIL). Reading ``TeamSim.maps`` waits for
+    it, and the next scans are cast only after it, so every result, random draws included,
+    equals the sequential order; False does everything on the calling thread."""
     world: WorldConfig = WorldConfig()
     """The MuJoCo world."""
     mapping: MappingConfig = MappingConfig()
@@ -42,7 +48,7 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         check_range(type(self).__name__, "control_rate", self.control_rate, 0.1, 100.0)
-        check_range(type(self).__name__, "sensing_threads", self.sensing_threads, 1, 64)
+        check_range(type(self).__name__, "sensing_threads", self.sensing_threads, 0, 64)
 
     @property
     def lidar_range(self) -> float:
@@ -99,7 +105,7 @@ class TeamSim:
         comms_rngs = [np.random.default_rng(s[1]) for s in streams]
         self.world = World(terrain, starts, cfg.world)
         n = self.world.n_robots
-        self.maps = [RobotMap(terrain.grid, cfg.mapping) for _ in range(n)]
+        self._maps = [RobotMap(terrain.grid, cfg.mapping) for _ in range(n)]
         self.energy = [
             EnergyMeter(cfg.energy, b, self.world.pose(i)[:3]) for i, b in enumerate(budgets)
         ]
@@ -108,15 +114,36 @@ class TeamSim:
         self.contacts = np.zeros((n, 2), dtype=np.int64)  # ticks in contact: obstacle, robot
         self.tick_count = 0
         self.timers = Timers()
+        threads = cfg.sensing_threads or (1 if len(starts) <= 3 else 2)
         self._pool = (
-            ThreadPoolExecutor(cfg.sensing_threads, thread_name_prefix="sensing")
-            if cfg.sensing_threads > 1 and len(starts) > 1
+            ThreadPoolExecutor(threads, thread_name_prefix="sensing")
+            if threads > 1 and len(starts) > 1
             else None
         )
+        self._mapper = (
+            ThreadPoolExecutor(1, thread_name_prefix="mapping") if cfg.overlap_mapping else None
+        )
+        self._pending: Future | None = None
         self.scans: list[ScanFrame] = [self.world.scan(i, self.sense_rngs[i]) for i in range(n)]
+        self._integrate()
         for i in range(n):
-            self.maps[i].integrate(self.scans[i], self.sense_rngs[i])
             self.comms.record(i, self.world.pose(i)[:2])
+
+    @property
+    def maps(self) -> list[RobotMap]:
+        """Return the robots' maps, with every scan cast so far integrated."""
+        self._sync()
+        return self._maps
+
+    def _sync(self) -> None:
+        """Wait for the background map update (and re-raise its error, if any)."""
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            pending.result()
+
+    def _integrate(self) -> None:
+        for i in range(self.n):
+            self._maps[i].integrate(self.scans[i], self.sense_rngs[i])
 
     @property
     def n(self) -> int:
@@ -151,11 +178,15 @@ class TeamSim:
         poses = self.poses()
         for i in range(self.n):
             self.energy[i].update(poses[i, :3])
+        self._sync()  # last tick's map update ran beside this tick's physics
         if self._pool is not None:
-            list(self._pool.map(self._sense, range(self.n)))
+            self.scans = list(self._pool.map(self._scan, range(self.n)))
         else:
-            for i in range(self.n):
-                self._sense(i)
+            self.scans = [self._scan(i) for i in range(self.n)]
+        if self._mapper is not None:
+            self._pending = self._mapper.submit(self._integrate)
+        else:
+            self._integrate()
         self.contacts += self.world.contacts() > 0
         t2 = time.perf_counter()
         self.timers.add("sensing", t2 - t1)
@@ -165,16 +196,18 @@ class TeamSim:
         self.timers.add("comms", time.perf_counter() - t2)
         self.tick_count += 1
 
-    def _sense(self, i: int) -> None:
-        """Scan robot ``i``'s LiDAR and add the scan to its map (its own RNG, its own map)."""
-        self.scans[i] = self.world.scan(i, self.sense_rngs[i])
-        self.maps[i].integrate(self.scans[i], self.sense_rngs[i])
+    def _scan(self, i: int) -> ScanFrame:
+        """Cast robot ``i``'s LiDAR (its own noise stream)."""
+        return self.world.scan(i, self.sense_rngs[i])
 
     def close(self) -> None:
-        """Stop the sensing threads (idempotent)."""
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        """Finish the pending map update and stop the threads (idempotent)."""
+        self._sync()
+        for name in ("_pool", "_mapper"):
+            pool = getattr(self, name)
+            if pool is not None:
+                pool.shutdown()
+                setattr(self, name, None)
 
     def team_coverage(self) -> float:
         """Return the share of the world observed by any robot, in [0, 1]."""

@@ -123,8 +123,9 @@ class Trial:
         self.budget = budget_for(cfg)
         self.sim = TeamSim(self.terrain, self.starts, cfg.sim, [self.budget] * cfg.robots, cfg.seed)
         self.policies = [ExplorationPolicy(cfg.planner) for _ in range(cfg.robots)]
-        self.predictor = registry.make(cfg.predictor, self.terrain.grid,
-                                       resolution=self.terrain.grid.resolution, seed=cfg.seed)
+        self.predictor = registry.make(
+            cfg.predictor, self.terrain.grid, resolution=self.terrain.grid.resolution, seed=cfg.seed
+        )
         self.last_prediction: list[Any] = [None] * cfg.robots
         self.plan_calls = 0
 

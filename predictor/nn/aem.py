@@ -19,19 +19,27 @@ class AEMNet(nn.Module):
 
     def __init__(self, width: int = 32, embed_dim: int = 0, levels: int = 3) -> None:
         super().__init__()
-        self.stem = nn.Sequential(nn.Conv2d(2, width, 3, 1, 1), nn.BatchNorm2d(width),
-                                  nn.ReLU(inplace=True))
+        self.stem = nn.Sequential(
+            nn.Conv2d(2, width, 3, 1, 1), nn.BatchNorm2d(width), nn.ReLU(inplace=True)
+        )
         chans = [width * 2**i for i in range(levels + 1)]
         self.down = nn.ModuleList(
-            nn.Sequential(BasicBlock(chans[i], chans[i + 1], 2), BasicBlock(chans[i + 1],
-                                                                            chans[i + 1]))
-            for i in range(levels))
+            nn.Sequential(
+                BasicBlock(chans[i], chans[i + 1], 2), BasicBlock(chans[i + 1], chans[i + 1])
+            )
+            for i in range(levels)
+        )
         self.embed = nn.Linear(embed_dim, chans[-1]) if embed_dim else None
         self.up = nn.ModuleList()
         for i in range(levels, 0, -1):
-            self.up.append(nn.ModuleDict({
-                "up": nn.ConvTranspose2d(chans[i], chans[i - 1], 2, 2),
-                "block": BasicBlock(2 * chans[i - 1], chans[i - 1])}))
+            self.up.append(
+                nn.ModuleDict(
+                    {
+                        "up": nn.ConvTranspose2d(chans[i], chans[i - 1], 2, 2),
+                        "block": BasicBlock(2 * chans[i - 1], chans[i - 1]),
+                    }
+                )
+            )
         self.head = nn.Conv2d(width, 1, 1)
         self.multiple = 2**levels
 

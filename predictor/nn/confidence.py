@@ -22,10 +22,16 @@ class ResBlock(nn.Module):
             short: nn.Module = nn.ConvTranspose2d(cin, cout, 2, 2)
         else:
             first = nn.Conv2d(cin, cout, 3, stride, 1)
-            short = (nn.Identity() if cin == cout and stride == 1
-                     else nn.Conv2d(cin, cout, 1, stride))
-        self.body = nn.Sequential(first, nn.BatchNorm2d(cout), nn.ReLU(inplace=True),
-                                  nn.Conv2d(cout, cout, 3, 1, 1), nn.BatchNorm2d(cout))
+            short = (
+                nn.Identity() if cin == cout and stride == 1 else nn.Conv2d(cin, cout, 1, stride)
+            )
+        self.body = nn.Sequential(
+            first,
+            nn.BatchNorm2d(cout),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(cout, cout, 3, 1, 1),
+            nn.BatchNorm2d(cout),
+        )
         self.short = short
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

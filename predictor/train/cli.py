@@ -76,8 +76,14 @@ def _predictor(ns: argparse.Namespace, name: str, wdir: Path):
         return learned.RegressionPredictor(ns.preset, res, ns.seed, wdir)
     if name in ("aem", "taem"):
         return learned.AEMPredictor(name == "taem", ns.preset, res, ns.seed, wdir)
-    return learned.FourCNet("4cnet" if name == "mpn" else "4cnet-paper", ns.preset, res,
-                            ns.seed, use_cn=False, root=wdir)
+    return learned.FourCNet(
+        "4cnet" if name == "mpn" else "4cnet-paper",
+        ns.preset,
+        res,
+        ns.seed,
+        use_cn=False,
+        root=wdir,
+    )
 
 
 def _val_predictions(ns, name, val: ArrayData, wdir: Path):
@@ -183,8 +189,9 @@ def run_train(ns: argparse.Namespace) -> int:
             from predictor.models import RegConfig
             from predictor.train.mpn import train_mpn
 
-            mcfg = dataclasses.replace(preset.mpn, prior=ns.variant == "4cnet",
-                                       residual=ns.variant == "4cnet")
+            mcfg = dataclasses.replace(
+                preset.mpn, prior=ns.variant == "4cnet", residual=ns.variant == "4cnet"
+            )
             reg = None
             if mcfg.prior:
                 reg, _ = _load(
@@ -222,8 +229,11 @@ def run_train(ns: argparse.Namespace) -> int:
         # 4 one-step samples (the mean estimates the conditional mean, the spread is kept as a
         # sampled uncertainty); the paper variant samples in 4 steps (paper: 30; see
         # docs/training.md for quality against steps).
-        meta.update({"steps_default": 1, "samples_default": 4} if ns.variant == "4cnet"
-                    else {"steps_default": 4, "samples_default": 1})
+        meta.update(
+            {"steps_default": 1, "samples_default": 4}
+            if ns.variant == "4cnet"
+            else {"steps_default": 4, "samples_default": 1}
+        )
     side = save_weights(net, wdir / f"{name}_{ns.preset}", config, meta)
     if ns.net in ("reg", "mpn", "aem", "taem"):
         meta["threshold"], meta["threshold_oiou"] = calibrate(ns, name, val, wdir)

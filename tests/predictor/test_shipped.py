@@ -29,8 +29,9 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
     for stem in ("traj_encoder", "unet_reg", "mpn", "cn"):
         assert weights_path(stem).is_file(), f"{weights_path(stem)} is not shipped"
     f = fixed_set
-    pred = registry.make(name, None, resolution=15 / 64, seed=0).predict(f["obs"], f["mask"],
-                                                                         f["traj"])
+    pred = registry.make(name, None, resolution=15 / 64, seed=0).predict(
+        f["obs"], f["mask"], f["traj"]
+    )
     base = registry.make("inpaint").predict(f["obs"], f["mask"], f["traj"])
     np.testing.assert_array_equal(pred.image[f["mask"]], f["obs"][f["mask"]])
     ours = np.nanmean(metrics.mse(pred.image, f["truth"], ~f["mask"]))
@@ -42,14 +43,19 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
         assert 0.0 <= pred.confidence.min() and pred.confidence.max() <= 1.0
 
 
-@pytest.mark.parametrize("name", ["4cnet", "4cnet-nocn", "4cnet-paper", "unet-reg", "aem",
-                                  "taem"])
+@pytest.mark.parametrize("name", ["4cnet", "4cnet-nocn", "4cnet-paper", "unet-reg", "aem", "taem"])
 def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
     from testbed.terrain import TerrainConfig
     from testbed.trial import Trial, TrialConfig
 
-    cfg = TrialConfig(robots=2, predictor=name, budget="low", record=False, seed=1,
-                      terrain=TerrainConfig(size=(8.0, 8.0)))
+    cfg = TrialConfig(
+        robots=2,
+        predictor=name,
+        budget="low",
+        record=False,
+        seed=1,
+        terrain=TerrainConfig(size=(8.0, 8.0)),
+    )
     s = Trial(cfg, tmp_path).run()
     assert s["predictor"] == name and s["team_coverage"] > 5
     assert s["timers"]["prediction"] > 0

@@ -79,7 +79,7 @@ def test_comms_config_rejects_bad_csp():
         CommsConfig(csp=1.5)
 
 
-def test_parallel_sensing_gives_the_same_maps_as_sequential():
+def test_parallel_and_overlapped_sensing_give_the_same_maps_as_sequential():
     from testbed.lidar import LidarConfig
     from testbed.mapping import MappingConfig
     from testbed.world import WorldConfig
@@ -87,15 +87,26 @@ def test_parallel_sensing_gives_the_same_maps_as_sequential():
     t = hand_terrain(heights=hill(height=0.2))
     starts = [(3.0, 3.0, 0.0), (7.0, 3.0, 2.0), (5.0, 7.0, -1.0)]
     out = []
-    for threads in (1, 2):
-        cfg = SimConfig(sensing_threads=threads, mapping=MappingConfig(height_noise=0.01),
-                        world=WorldConfig(lidar=LidarConfig(range_noise=0.01)))
+    for threads, overlap in ((1, False), (1, True), (2, True)):
+        cfg = SimConfig(
+            sensing_threads=threads,
+            overlap_mapping=overlap,
+            mapping=MappingConfig(height_noise=0.01),
+            world=WorldConfig(lidar=LidarConfig(range_noise=0.01)),
+        )
         sim = TeamSim(t, starts, cfg, [1e9] * 3, seed=4)
         for _ in range(15):
             sim.tick(np.array([[0.5, 0.3], [0.4, -0.2], [0.6, 0.1]]))
-        out.append((sim.poses(), [m.heights.copy() for m in sim.maps],
-                    [m.observed.copy() for m in sim.maps]))
+        out.append(
+            (
+                sim.poses(),
+                [m.heights.copy() for m in sim.maps],
+                [m.observed.copy() for m in sim.maps],
+            )
+        )
         sim.close()
-    np.testing.assert_array_equal(out[0][0], out[1][0])
-    for a, b in zip(out[0][1] + out[0][2], out[1][1] + out[1][2], strict=True):
-        np.testing.assert_array_equal(a, b)
+    for other in out[1:]:
+        np.testing.assert_array_equal(out[0][0], other[0])
+        for a, b in zip(out[0][1] + out[0][2], other[1] + other[2], strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert out[0][2][0].sum() > 100  # the maps did grow

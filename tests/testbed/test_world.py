@@ -9,8 +9,14 @@ from testbed.world import PhysicsDivergence, World, WorldConfig
 
 from .helpers import hand_terrain
 
-CASES = [((15.0, 15.0), 2, 0), ((15.0, 15.0), 6, 1), ((30.0, 30.0), 4, 2), ((45.0, 15.0), 3, 3),
-         ((45.0, 15.0), 6, 4), ((30.0, 30.0), 2, 5)]
+CASES = [
+    ((15.0, 15.0), 2, 0),
+    ((15.0, 15.0), 6, 1),
+    ((30.0, 30.0), 4, 2),
+    ((45.0, 15.0), 3, 3),
+    ((45.0, 15.0), 6, 4),
+    ((30.0, 30.0), 2, 5),
+]
 
 
 @pytest.mark.parametrize(("size", "robots", "seed"), CASES)
@@ -34,8 +40,14 @@ def test_names_are_namespaced_per_robot():
     for i in range(3):
         for name in ("lidar", "front_left_wheel"):
             full = f"robot{i}/{name}"
-            assert mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_SITE if name == "lidar"
-                                     else mujoco.mjtObj.mjOBJ_ACTUATOR, full) >= 0
+            assert (
+                mujoco.mj_name2id(
+                    w.model,
+                    mujoco.mjtObj.mjOBJ_SITE if name == "lidar" else mujoco.mjtObj.mjOBJ_ACTUATOR,
+                    full,
+                )
+                >= 0
+            )
 
 
 def test_hfield_matches_gridmap_within_1mm():
@@ -47,8 +59,9 @@ def test_hfield_matches_gridmap_within_1mm():
     gid = np.zeros(1, np.int32)
     checked = 0
     for p in pts:
-        d = mujoco.mj_ray(w.model, w.data, np.array([p[0], p[1], 3.0]), np.array([0, 0, -1.0]),
-                          None, 1, -1, gid)
+        d = mujoco.mj_ray(
+            w.model, w.data, np.array([p[0], p[1], 3.0]), np.array([0, 0, -1.0]), None, 1, -1, gid
+        )
         if w._geom_kind[gid[0]] != 1:  # an obstacle or a robot is above this point
             continue
         assert 3.0 - d == pytest.approx(float(g.height_at(p)), abs=1e-3)
