@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from predictor import evaluate, registry
+from predictor.data.store import SPLITS
 
 
 def add_eval_command(sub: argparse._SubParsersAction) -> None:
@@ -26,7 +27,17 @@ def add_eval_command(sub: argparse._SubParsersAction) -> None:
         "--methods", default="npe,inpaint,inpaint-ns", help="comma-separated predictor names"
     )
     p.add_argument("--data", default="data/small")
-    p.add_argument("--split", default="test", choices=("train", "test", "all"))
+    p.add_argument(
+        "--split",
+        default="test",
+        choices=SPLITS,
+        help="test (Table I), val (calibration maps), heldout (both), train or all",
+    )
+    p.add_argument(
+        "--weights-dir",
+        default=None,
+        help="folder of learned weights (default: the shipped assets/weights)",
+    )
     p.add_argument("--csp", default="0.25,0.5,1.0", help="CSP values to evaluate")
     p.add_argument("--limit", type=int, default=None, help="first N samples of the split")
     p.add_argument(
@@ -90,7 +101,10 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
         return t, np.where(m, t, 0.0).astype(np.float32), m, tr
 
     names = [m.strip() for m in ns.methods.split(",") if m.strip()]
-    methods = {m: registry.make(m, None, resolution=resolution, seed=ns.seed) for m in names}
+    methods = {
+        m: registry.make(m, None, resolution=resolution, seed=ns.seed, weights=ns.weights_dir)
+        for m in names
+    }
     res = evaluate.run_eval(methods, batch_fn, n_robots, csps, progress=not ns.no_progress)
     out = Path(ns.out)
     conds = evaluate.conditions(n_robots, csps)
@@ -106,6 +120,7 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
         f"{ns.split} --csp {ns.csp}"
         + (f" --limit {ns.limit}" if ns.limit else "")
         + (f" --reference {ns.reference}" if ns.reference else "")
+        + (f" --weights-dir {ns.weights_dir}" if ns.weights_dir else "")
         + "`\n\n"
     )
     (out / "table.md").write_text(header + table + "\n" + table_map)

@@ -27,10 +27,11 @@ from predictor.models import (
 from predictor.tiling import predict_tiled, window_starts
 from predictor.train.data import from_signed
 from predictor.train.mpn import mpn_cond
-from predictor.train.regression import reg_forward
+from predictor.train.regression import obstacle_logits, reg_forward
 from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, read_sidecar
 
 WORLD_EXTENT = 15.0  # m covered by one model window (the datasets' map size)
+HEAD_MARGIN = 0.02  # with an obstacle head, free cells stay this far below the threshold
 
 
 def weights_path(name: str, preset: str = "small", root: Path = WEIGHTS_DIR) -> Path:
@@ -58,6 +59,25 @@ def _load(name: str, preset: str, build, cfg_cls, root: Path = WEIGHTS_DIR):
 def load_traj_encoder(preset: str = "small", root: Path = WEIGHTS_DIR):
     """Return the CMTP trajectory encoder and its sidecar."""
     return _load("traj_encoder", preset, lambda c: c.build(1), EncoderConfig, root)
+
+
+def head_combine(
+    img: torch.Tensor, prob: torch.Tensor, traj: torch.Tensor, head_t: float, threshold: float
+) -> torch.Tensor:
+    """Return the MPN map ``img`` with the obstacle head's decisions ``[B, 1, S, S]``.
+
+    A cell is an obstacle where the head's probability reaches ``head_t``, except on or next
+    to a received trajectory point (a robot of 0.3 m radius drove there: the 3 x 3 cells
+    around it are traversable). Obstacle cells keep the MPN's value but at least
+    ``threshold + HEAD_MARGIN``; all other cells keep it but at most ``threshold -
+    HEAD_MARGIN``: the planner, OIOU and VTS see exactly the head's obstacles, while the
+    heights (and MSE, FSIM) stay the MPN's.
+    """
+    driven = torch.nn.functional.max_pool2d((traj > 0.5).float(), 3, 1, 1) > 0.5
+    obstacle = (prob >= head_t) & ~driven
+    return torch.where(
+        obstacle, img.clamp(min=threshold + HEAD_MARGIN), img.clamp(max=threshold - HEAD_MARGIN)
+    )
 
 
 class _Learned(ABC):
@@ -150,6 +170,7 @@ class FourCNet(_Learned):
         steps: int | None = None,
         samples: int | None = None,
         root: Path = WEIGHTS_DIR,
+        obstacle_head: bool | str = "auto",
     ) -> None:
         super().__init__(preset, resolution, seed)
         self.name = name if use_cn else f"{name}-nocn"
@@ -169,6 +190,20 @@ class FourCNet(_Learned):
         self.cn = None
         if use_cn:
             self.cn, _ = _load("cn", preset, lambda c: c.build(), CNConfig, root)
+        # The obstacle head decides obstacle cells (4cnet only; "auto" = when the weights
+        # folder has one, as the shipped one does).
+        self.head = None
+        self.head_threshold = 0.5
+        head_file = weights_path("obstacle_head", preset, root)
+        if name != "4cnet-paper" and (
+            obstacle_head is True or (obstacle_head == "auto" and head_file.is_file())
+        ):
+            self.head, hrec = _load(
+                "obstacle_head", preset, lambda c: c.build(self.traj.token_dim), RegConfig, root
+            )
+            self.head_threshold = float(hrec.get("threshold", 0.5))
+        elif obstacle_head is False:
+            self.name += "-nohead"
 
     def _model(self, obs, mask, traj):
         b = _tensors(obs, mask, traj)
@@ -190,11 +225,16 @@ class FourCNet(_Learned):
         )
         maps = from_signed(out).reshape(k, n, *out.shape[1:])
         img = maps.mean(0)
+        mpn_img = torch.where(b["mask"] > 0.5, b["observed"], img)  # what D_PM holds
+        if self.head is not None:
+            p = torch.sigmoid(obstacle_logits(self.head, self.traj, b))
+            img = head_combine(img, p, b["traj"], self.head_threshold, self.threshold)
         img = torch.where(b["mask"] > 0.5, b["observed"], img)
         self.last_spread = maps.std(0)[:, 0].numpy() if k > 1 else None
         if self.cn is None:
             return img[:, 0].numpy(), None
-        conf = self.cn(torch.cat([img, b["traj"], b["mask"]], 1))
+        # The CN judges the MPN's own map, as it was trained to (D_PM has no head).
+        conf = self.cn(torch.cat([mpn_img, b["traj"], b["mask"]], 1))
         conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
         return img[:, 0].numpy(), conf[:, 0].numpy()
 

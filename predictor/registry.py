@@ -38,11 +38,14 @@ def _learned(kind: str, **kw):
         from predictor import learned
 
         res = ctx.resolution if ctx.resolution is not None else 15.0 / 64
+        common = {"resolution": res, "seed": ctx.seed}
+        if ctx.weights is not None:
+            common["root"] = Path(ctx.weights)
         if kind == "reg":
-            return learned.RegressionPredictor(resolution=res, seed=ctx.seed)
+            return learned.RegressionPredictor(**common)
         if kind == "aem":
-            return learned.AEMPredictor(resolution=res, seed=ctx.seed, **kw)
-        return learned.FourCNet(resolution=res, seed=ctx.seed, **kw)
+            return learned.AEMPredictor(**common, **kw)
+        return learned.FourCNet(**common, **kw)
 
     return factory
 
@@ -66,16 +69,21 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "4cnet": _learned("4cnet", name="4cnet"),
     "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False),
     "4cnet-paper": _learned("4cnet", name="4cnet-paper"),
+    "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False),
+    # The MPN's own map (no head, no CN): what D_PM holds and the CN is trained to judge.
+    "4cnet-mpn": _learned("4cnet", name="4cnet", use_cn=False, obstacle_head=False),
 }
 
 
 @dataclass(frozen=True)
 class Context:
-    """What a predictor may be built from: the world's truth (oracle only), grid, seed."""
+    """What a predictor may be built from: the world's truth (oracle only), grid, seed, and
+    the folder of learned weights (None = the shipped ``assets/weights``)."""
 
     truth: GridMap | None = None
     resolution: float | None = None
     seed: int = 0
+    weights: Path | None = None
 
 
 def register(name: str, factory: Callable[[Context], Predictor]) -> None:
@@ -89,9 +97,13 @@ def names() -> list[str]:
 
 
 def make(
-    name: str, truth: GridMap | None = None, resolution: float | None = None, seed: int = 0
+    name: str,
+    truth: GridMap | None = None,
+    resolution: float | None = None,
+    seed: int = 0,
+    weights: str | Path | None = None,
 ) -> Predictor:
     """Return the predictor called ``name``; raise naming the valid choices."""
     if name not in _FACTORIES:
         raise ValueError(f"unknown predictor {name!r}; choose one of {', '.join(names())}")
-    return _FACTORIES[name](Context(truth, resolution, seed))
+    return _FACTORIES[name](Context(truth, resolution, seed, Path(weights) if weights else None))

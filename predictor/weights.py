@@ -50,6 +50,25 @@ def save_weights(
     return side
 
 
+def update_sidecar(path: Path, record: dict[str, Any]) -> Path:
+    """Rewrite the sidecar of an existing weights file (e.g. a new calibration) atomically.
+
+    The tensor file is untouched; its sha256 must still match the record's, so a sidecar
+    is never re-pointed at different weights.
+    """
+    path = Path(path).with_suffix(".safetensors")
+    got = sha256(path)
+    if record.get("sha256") != got:
+        raise WeightsError(f"{path} no longer matches its sidecar's sha256; retrain it")
+    side = path.with_suffix(".json")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(record, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, side)
+    return side
+
+
 def read_sidecar(path: Path) -> dict[str, Any]:
     """Return the sidecar record of a weights file; raise WeightsError naming the file."""
     path = Path(path).with_suffix(".safetensors")

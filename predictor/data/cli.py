@@ -86,7 +86,7 @@ def add_data_commands(subparsers: argparse._SubParsersAction) -> argparse.Argume
         help="generate D_PM: a predictor's maps for every sample of a dataset (for the CN)",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    pm.add_argument("--predictor", default="4cnet-nocn", help="registered predictor name")
+    pm.add_argument("--predictor", default="4cnet-mpn", help="registered predictor name")
     pm.add_argument("--data", required=True, help="source dataset directory (D_MT)")
     pm.add_argument("--out", required=True, help="D_PM directory")
     pm.add_argument("--seed", type=int, default=0, help="sampling seed of the predictor")

@@ -255,10 +255,23 @@ def describe(path: Path) -> str:
     return "\n".join(lines)
 
 
+SPLITS = ("train", "val", "test", "heldout", "all")
+
+
+def val_test_maps(heldout_maps) -> tuple[np.ndarray, np.ndarray]:
+    """Return (validation, test) map ids: the held-out maps, sorted, alternately (test first,
+    so a single held-out map is a test map)."""
+    held = np.sort(np.asarray(heldout_maps, dtype=np.int64))
+    return held[1::2], held[0::2]
+
+
 class MapDataset:
     """A generated dataset, memory-mapped: ``len``, ``ds[i]``, ``ds.batch(indices)``.
 
-    `split` is "train", "test" (disjoint sets of maps, fixed by the seed) or "all". With
+    `split` is "train", "val", "test" (disjoint sets of maps, fixed by the seed), "heldout"
+    (val and test together: every map never trained on) or "all". The held-out maps are
+    divided by `val_test_maps`: in sorted order, the 1st, 3rd, ... are test maps (Table I)
+    and the 2nd, 4th, ... validation maps (threshold calibration, early stopping). With
     ``verify=True`` every shard file's sha256 is checked against the manifest on open (about
     1 s per GB); a predicted-map dataset also opens (and checks) the dataset it pairs with
     and adds its ``predicted`` field. Indices run over the split in sample order.
@@ -268,8 +281,8 @@ class MapDataset:
         from predictor.data.presets import DataPreset
         from testbed.config import from_dict
 
-        if split not in ("train", "test", "all"):
-            raise ValueError(f"split must be 'train', 'test' or 'all', got {split!r}")
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {', '.join(SPLITS)}; got {split!r}")
         self.path = Path(path)
         self.split = split
         self.manifest = load_manifest(self.path)
@@ -298,8 +311,12 @@ class MapDataset:
         if split == "all":
             self._index = np.arange(int(self._counts.sum()), dtype=np.int64)
         else:
-            test = np.isin(self.map_ids, np.asarray(self.manifest["split"]["test_maps"]))
-            self._index = np.nonzero(test if split == "test" else ~test)[0]
+            held = np.asarray(self.manifest["split"]["test_maps"])
+            if split in ("val", "test"):
+                val, test = val_test_maps(held)
+                held = val if split == "val" else test
+            inside = np.isin(self.map_ids, held)
+            self._index = np.nonzero(~inside if split == "train" else inside)[0]
 
     def verify(self) -> None:
         """Check every shard file's sha256 against the manifest; raise DatasetError naming it."""

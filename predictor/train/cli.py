@@ -24,12 +24,14 @@ from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig
 from predictor.weights import WEIGHTS_DIR, save_weights, sha256
 
-NETS = ("cmtp", "reg", "mpn", "cn", "aem", "taem")
+NETS = ("cmtp", "reg", "mpn", "cn", "aem", "taem", "obstacle")
 
 
 def add_train_commands(sub: argparse._SubParsersAction) -> None:
     """Add ``train`` to the ``fourcnet`` command."""
-    p = sub.add_parser("train", help="train a network (cmtp, reg, mpn, cn, aem, taem)")
+    p = sub.add_parser(
+        "train", help="train a network (cmtp, reg, mpn, cn, aem, taem, obstacle = 4cnet's head)"
+    )
     p.add_argument("net", choices=NETS)
     p.add_argument("--preset", default="small", choices=("small", "paper"))
     p.add_argument("--data", default="data/small", help="dataset folder (fourcnet data generate)")
@@ -47,6 +49,24 @@ def add_train_commands(sub: argparse._SubParsersAction) -> None:
         help="mpn: 4cnet (refines a unet-reg prior) or paper (the paper's recipe)",
     )
     p.add_argument("--loss", default=None, help="mpn distance: lpips-sobel, mse, pseudo-huber")
+    p.add_argument(
+        "--channels",
+        default=None,
+        help="mpn ablation: U-Net channels per level, e.g. 32,32,64,64 (its length = depth)",
+    )
+    p.add_argument(
+        "--cond",
+        default=None,
+        choices=("cross", "concat", "none"),
+        help="mpn ablation: trajectory conditioning (none = no trajectory encoder)",
+    )
+    p.add_argument("--cn-depth", type=int, default=None, help="cn ablation: blocks per side")
+    p.add_argument(
+        "--calibrate-only",
+        action="store_true",
+        help="reg/mpn/aem/taem: recalibrate the existing weights' obstacle threshold and "
+        "held-out metrics on the validation split (no training)",
+    )
     p.add_argument("--run-dir", default=None)
     p.add_argument("--resume", action="store_true", help="continue from the run's checkpoint")
     p.add_argument("--weights-dir", default=str(WEIGHTS_DIR))
@@ -61,6 +81,7 @@ DEFAULTS = {  # steps, batch, lr per network for the small preset
     "cn": (2500, 32, 5e-4),
     "aem": (3000, 32, 5e-4),
     "taem": (3000, 32, 5e-4),
+    "obstacle": (3000, 32, 3e-4),  # fine-tunes unet-reg's weights
 }
 
 
@@ -83,6 +104,7 @@ def _predictor(ns: argparse.Namespace, name: str, wdir: Path):
         ns.seed,
         use_cn=False,
         root=wdir,
+        obstacle_head=False,  # the MPN's own map and threshold
     )
 
 
@@ -114,6 +136,58 @@ def calibrate(ns, name: str, val: ArrayData, wdir: Path) -> tuple[float, float]:
     return THRESHOLDS[best], scores[best]
 
 
+HEAD_THRESHOLDS = tuple(round(0.1 + 0.05 * i, 2) for i in range(17))  # 0.10 ... 0.90
+
+
+def calibrate_head(ns, net, traj, val: ArrayData, wdir: Path) -> tuple[float, dict]:
+    """Return the obstacle head's probability threshold and its held-out figures.
+
+    On the first 200 validation samples (CSP 100 %): with the MPN's map in ``wdir``, the
+    threshold maximising the combined map's mean OIOU (``learned.head_combine``) among those
+    whose MSE is no worse than the MPN's own map; without an MPN, the one maximising the
+    head's own OIOU. Unobserved region throughout.
+    """
+    import numpy as np
+
+    from predictor import metrics
+    from predictor.learned import _tensors, head_combine, weights_path
+    from predictor.train.regression import obstacle_logits
+
+    n = min(CALIBRATION_SAMPLES, len(val))
+    truth = val.truth[:n].astype(np.float32) / 255.0
+    mask = val.observed[:n]
+    traj_img = val.trajectories[:n, -1].astype(np.float32)
+    obs = np.where(mask, truth, 0.0)
+    with torch.no_grad():
+        b = _tensors(obs, mask, traj_img)
+        prob = torch.sigmoid(obstacle_logits(net, traj, b))
+    if not weights_path("mpn", ns.preset, wdir).is_file():
+        p = prob[:, 0].numpy()
+        scores = [float(np.nanmean(metrics.oiou(p, truth, ~mask, t))) for t in HEAD_THRESHOLDS]
+        best = int(np.argmax(scores))
+        return HEAD_THRESHOLDS[best], {"head_oiou_unobserved": scores[best], "samples": n}
+    mpn = _predictor(ns, "mpn", wdir)  # the MPN's own map, without any head
+    base = mpn.predict(obs, mask, traj_img).image
+    own = metrics.evaluate(base, truth, mask, traj_img, mpn.threshold)
+    own_mse = float(np.nanmean(own["mse_unobserved"]))
+    best_t, best = None, None
+    for t in HEAD_THRESHOLDS:
+        img = head_combine(torch.from_numpy(base)[:, None], prob, b["traj"], t, mpn.threshold)[
+            :, 0
+        ].numpy()
+        img = np.where(mask, obs, img)
+        vals = metrics.evaluate(img, truth, mask, traj_img, mpn.threshold)
+        res = {k: float(np.nanmean(v)) for k, v in vals.items() if k.endswith("unobserved")}
+        if res["mse_unobserved"] <= own_mse and (
+            best is None or res["oiou_unobserved"] > best["oiou_unobserved"]
+        ):
+            best_t, best = t, res
+    if best is None:  # no threshold keeps the MSE: the highest one changes the fewest cells
+        best_t, best = HEAD_THRESHOLDS[-1], {}
+    own = {f"mpn_{k}": float(np.nanmean(v)) for k, v in own.items() if k.endswith("unobserved")}
+    return best_t, {**best, **own, "samples": n}
+
+
 def held_out(ns, name: str, val: ArrayData, wdir: Path, threshold: float) -> dict:
     """Return mean held-out metrics (unobserved region) at the calibrated threshold."""
     import numpy as np
@@ -123,6 +197,36 @@ def held_out(ns, name: str, val: ArrayData, wdir: Path, threshold: float) -> dic
     img, truth, mask, traj = _val_predictions(ns, name, val, wdir)
     vals = metrics.evaluate(img, truth, mask, traj, threshold)
     return {k: float(np.nanmean(v)) for k, v in vals.items() if k.endswith("unobserved")}
+
+
+def _recalibrate(ns: argparse.Namespace, name: str, val: ArrayData, wdir: Path) -> int:
+    """Rewrite ``name``'s sidecar with a threshold and held-out metrics from ``val``."""
+    from predictor.weights import read_sidecar, update_sidecar
+
+    if ns.net not in ("reg", "mpn", "aem", "taem", "obstacle"):
+        raise SystemExit(
+            f"--calibrate-only applies to reg, mpn, aem, taem and obstacle, not {ns.net}"
+        )
+    stem = wdir / f"{name}_{ns.preset}"
+    meta = read_sidecar(stem)
+    if ns.net == "obstacle":
+        from predictor.learned import _load, load_traj_encoder
+        from predictor.models import RegConfig
+
+        traj, _ = load_traj_encoder(ns.preset, wdir)
+        net, _ = _load(name, ns.preset, lambda c: c.build(traj.token_dim), RegConfig, wdir)
+        meta["threshold"], meta["held_out"] = calibrate_head(ns, net, traj, val, wdir)
+        meta["calibration"] = {"split": "val", "samples": min(CALIBRATION_SAMPLES, len(val))}
+        update_sidecar(stem, meta)
+        print(f"{stem}.json: threshold {meta['threshold']:.2f}, held out {meta['held_out']}")
+        return 0
+    meta["threshold"], meta["threshold_oiou"] = calibrate(ns, name, val, wdir)
+    kept = {k: v for k, v in meta.get("held_out", {}).items() if not k.endswith("unobserved")}
+    meta["held_out"] = {**kept, **held_out(ns, name, val, wdir, meta["threshold"])}
+    meta["calibration"] = {"split": "val", "samples": min(CALIBRATION_SAMPLES, len(val))}
+    update_sidecar(stem, meta)
+    print(f"{stem}.json: threshold {meta['threshold']:.2f}, held out {meta['held_out']}")
+    return 0
 
 
 def run_train(ns: argparse.Namespace) -> int:
@@ -146,6 +250,7 @@ def run_train(ns: argparse.Namespace) -> int:
         "cn": "cn",
         "aem": "aem",
         "taem": "taem",
+        "obstacle": "obstacle_head",
         "mpn": "mpn" if ns.variant == "4cnet" else "mpn_paper",
     }[ns.net]
     run_dir = Path(ns.run_dir or f"runs/out/train/{name}_{ns.preset}")
@@ -154,7 +259,15 @@ def run_train(ns: argparse.Namespace) -> int:
     src = ns.pm_data if ns.net == "cn" else ns.data
     train_ds = MapDataset(src, "train")
     data = ArrayData.from_dataset(train_ds, ns.limit)
-    val = ArrayData.from_dataset(MapDataset(src, "test"), 1000)
+    val_ds = MapDataset(src, "val")
+    if len(val_ds) == 0:
+        raise SystemExit(
+            f"{src} has no validation maps (the held-out maps are split alternately into "
+            "test and val: regenerate it with at least 2 held-out maps)"
+        )
+    val = ArrayData.from_dataset(val_ds, 1000)
+    if ns.calibrate_only:
+        return _recalibrate(ns, name, val, wdir)
     meta = {
         "preset": ns.preset,
         "dataset": train_ds.manifest.get("version"),
@@ -184,6 +297,18 @@ def run_train(ns: argparse.Namespace) -> int:
 
             net, tr = train_aem(data, preset, traj, cfg, run_dir, ns.net == "taem", ns.resume)
             config = config_dict(dataclasses.replace(preset.aem, trajectory=ns.net == "taem"))
+        elif ns.net == "obstacle":
+            from predictor.learned import _load
+            from predictor.models import RegConfig
+            from predictor.train.regression import train_obstacle_head
+
+            init, _ = _load(
+                "unet_reg", ns.preset, lambda c: c.build(traj.token_dim), RegConfig, wdir
+            )
+            net, tr = train_obstacle_head(data, preset, traj, cfg, run_dir, init, ns.resume)
+            config = config_dict(preset.reg)
+            meta["init"] = "unet_reg"
+            meta["loss"] = "bce+dice"
         elif ns.net == "mpn":
             from predictor.learned import _load
             from predictor.models import RegConfig
@@ -192,6 +317,12 @@ def run_train(ns: argparse.Namespace) -> int:
             mcfg = dataclasses.replace(
                 preset.mpn, prior=ns.variant == "4cnet", residual=ns.variant == "4cnet"
             )
+            if ns.channels:
+                chans = tuple(int(c) for c in ns.channels.split(","))
+                attn = tuple(i for i in mcfg.attn_levels if i < len(chans) - 1) or (len(chans) - 1,)
+                mcfg = dataclasses.replace(mcfg, channels=chans, attn_levels=attn)
+            if ns.cond:
+                mcfg = dataclasses.replace(mcfg, cond=ns.cond)
             reg = None
             if mcfg.prior:
                 reg, _ = _load(
@@ -207,8 +338,11 @@ def run_train(ns: argparse.Namespace) -> int:
 
             # The CN judges the MPN's cells with the MPN's own calibrated threshold.
             thr = float(read_sidecar(wdir / f"mpn_{ns.preset}").get("threshold", 0.8))
-            net, tr = train_cn(data, preset, cfg, run_dir, thr, resume=ns.resume)
-            config = config_dict(preset.cn)
+            ccfg = preset.cn
+            if ns.cn_depth:
+                ccfg = dataclasses.replace(ccfg, depth=ns.cn_depth)
+            net, tr = train_cn(data, preset, cfg, run_dir, thr, resume=ns.resume, cn=ccfg)
+            config = config_dict(ccfg)
             meta["mpn_threshold"] = thr
         metrics = {}
         if ns.net == "cn":
@@ -235,6 +369,10 @@ def run_train(ns: argparse.Namespace) -> int:
             else {"steps_default": 4, "samples_default": 1}
         )
     side = save_weights(net, wdir / f"{name}_{ns.preset}", config, meta)
+    if ns.net == "obstacle":
+        meta["threshold"], meta["held_out"] = calibrate_head(ns, net, traj, val, wdir)
+        side = save_weights(net, wdir / f"{name}_{ns.preset}", config, meta)
+        metrics = meta["held_out"]
     if ns.net in ("reg", "mpn", "aem", "taem"):
         meta["threshold"], meta["threshold_oiou"] = calibrate(ns, name, val, wdir)
         meta["held_out"] = {**metrics, **held_out(ns, name, val, wdir, meta["threshold"])}

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from scipy import ndimage, stats
 
-from predictor.models import ModelPreset
+from predictor.models import CNConfig, ModelPreset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
 
@@ -39,12 +39,15 @@ def train_cn(
     threshold: float = OBSTACLE,
     resume: bool = False,
     progress: bool = True,
+    cn: CNConfig | None = None,
 ):
-    """Train the CN on samples carrying ``predicted`` maps; return ``(net, trainer)``."""
+    """Train the CN on samples carrying ``predicted`` maps; return ``(net, trainer)``.
+
+    ``cn`` overrides the preset's CN architecture (Table IV ablations: depth 2, 4, 6)."""
     if pm_data.predicted is None:
         raise ValueError("CN training needs D_PM (samples with predicted maps)")
     torch.manual_seed(cfg.seed)
-    net = preset.cn.build()
+    net = (cn or preset.cn).build()
     tr = Trainer("cn", {"net": net}, cfg, run_dir)
     if resume:
         tr.resume()

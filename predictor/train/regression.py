@@ -115,3 +115,59 @@ def train_aem(
     tr.run(step, progress=progress)
     net.eval()
     return net, tr
+
+
+def obstacle_logits(net, traj_enc, b: dict[str, torch.Tensor]) -> torch.Tensor:
+    """Return the obstacle head's per-cell logits ``[B, 1, S, S]`` (same inputs as unet-reg)."""
+    with torch.no_grad():
+        _, tokens = traj_enc(b["traj"])
+    return net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float()
+
+
+def bce_dice(logits: torch.Tensor, target: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
+    """Return BCE + soft Dice (1 - Dice) over ``region`` cells: the obstacle head's loss."""
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, target, reduction="none")
+    bce = (bce * region).sum() / region.sum().clamp_min(1.0)
+    p = torch.sigmoid(logits) * region
+    t = target * region
+    dice = (2 * (p * t).sum() + 1.0) / (p.sum() + t.sum() + 1.0)
+    return bce + (1.0 - dice)
+
+
+def train_obstacle_head(
+    train_data: ArrayData,
+    preset: ModelPreset,
+    traj_enc,
+    cfg: TrainConfig,
+    run_dir: Path,
+    init=None,
+    resume: bool = False,
+    progress: bool = True,
+):
+    """Train the obstacle head (unet-reg's U-Net, warm-started from ``init``) with BCE + Dice
+    on the unobserved cells; return ``(net, trainer)``.
+
+    Regression trained with MSE hedges at obstacles (its map is a conditional mean); a head
+    trained for overlap decides them, which is what OIOU and the planner's obstacle test see.
+    """
+    torch.manual_seed(cfg.seed)
+    net = preset.reg.build(traj_enc.token_dim)
+    if init is not None:
+        net.load_state_dict(init.state_dict())
+    traj_enc.eval()
+    tr = Trainer("obstacle-head", {"net": net}, cfg, run_dir)
+    if resume:
+        tr.resume()
+
+    def step() -> float:
+        idx = tr.rng.integers(0, len(train_data), cfg.batch)
+        b = train_data.sample(idx, tr.rng)
+        target = (b["truth"] > 0.9).float()  # obstacle cells are 255 in the truth image
+        with tr.autocast():
+            logits = obstacle_logits(net, traj_enc, b)
+        loss = bce_dice(logits.float(), target, 1 - b["mask"])
+        return tr.optimise(loss)
+
+    tr.run(step, progress=progress)
+    net.eval()
+    return net, tr

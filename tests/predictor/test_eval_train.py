@@ -99,3 +99,55 @@ def test_nan_loss_stops_training(tmp_path):
     tr = Trainer("t", {"net": net}, TrainConfig(steps=5), tmp_path)
     with pytest.raises(TrainingDiverged, match="loss is nan at step 0"):
         tr.optimise(net(torch.zeros(1, 2)).sum() * float("nan"))
+
+
+def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_path):
+    w = tmp_path / "weights"
+    common = ["--data", str(data), "--weights-dir", str(w), "--batch", "4", "--no-bf16"]
+    for net in ("cmtp", "reg"):
+        assert main(["train", net, "--steps", "1", "--run-dir", str(tmp_path / net), *common]) == 0
+    args = ["train", "mpn", "--steps", "1", "--channels", "16,16,32", "--cond", "concat"]
+    assert main([*args, "--run-dir", str(tmp_path / "m"), *common]) == 0
+    side = json.loads((w / "mpn_small.json").read_text())
+    assert side["config"]["channels"] == [16, 16, 32] and side["config"]["cond"] == "concat"
+    assert side["config"]["attn_levels"] == [1]  # the middle level of three
+    assert main(["train", "mpn", "--calibrate-only", *common]) == 0
+    again = json.loads((w / "mpn_small.json").read_text())
+    assert again["calibration"]["split"] == "val" and again["sha256"] == side["sha256"]
+    assert 0.4 <= again["threshold"] <= 0.9 and "mse_unobserved" in again["held_out"]
+    # The obstacle head: trained from unet-reg's weights, calibrated on val, used by 4cnet.
+    assert (
+        main(["train", "obstacle", "--steps", "2", "--run-dir", str(tmp_path / "o"), *common]) == 0
+    )
+    head = json.loads((w / "obstacle_head_small.json").read_text())
+    assert head["init"] == "unet_reg" and 0.1 <= head["threshold"] <= 0.9
+    from predictor.learned import HEAD_MARGIN, FourCNet
+
+    obs = np.zeros((2, 32, 32), np.float32)
+    mask = np.zeros((2, 32, 32), bool)
+    mask[:, :12] = True
+    obs[mask] = 0.3
+    with_head = FourCNet(resolution=7.5 / 32, root=w, use_cn=False)
+    assert with_head.head is not None
+    img = with_head.predict(obs, mask, np.zeros_like(obs)).image
+    u = img[~mask]
+    t = with_head.threshold
+    assert np.all((u >= t + HEAD_MARGIN - 1e-6) | (u <= t - HEAD_MARGIN + 1e-6))
+    assert np.all(img[mask] == 0.3)
+    assert FourCNet(resolution=7.5 / 32, root=w, use_cn=False, obstacle_head=False).head is None
+
+
+def test_head_combine_keeps_heights_decides_obstacles_and_frees_driven_cells():
+    from predictor.learned import HEAD_MARGIN, head_combine
+
+    img = torch.full((1, 1, 8, 8), 0.5)
+    img[0, 0, 0, 0] = 0.9  # the MPN's obstacle, the head disagrees
+    prob = torch.zeros(1, 1, 8, 8)
+    prob[0, 0, 4:, 4:] = 0.95  # the head's obstacle block
+    traj = torch.zeros(1, 1, 8, 8)
+    traj[0, 0, 7, 7] = 1.0  # a robot drove through the block's corner
+    out = head_combine(img, prob, traj, 0.7, 0.6)[0, 0]
+    assert out[0, 0] == pytest.approx(0.6 - HEAD_MARGIN)
+    assert out[4, 4] == pytest.approx(0.6 + HEAD_MARGIN)  # raised just past the threshold
+    assert out[6, 6] < 0.6 and out[7, 7] < 0.6 and out[6, 7] < 0.6  # 3 x 3 around the point
+    assert out[5, 5] > 0.6 and out[1, 1] == pytest.approx(0.5)  # others keep the MPN's value

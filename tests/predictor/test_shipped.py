@@ -26,7 +26,7 @@ SHIPPED = ["unet-reg", "4cnet"]
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
-    for stem in ("traj_encoder", "unet_reg", "mpn", "cn"):
+    for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head"):
         assert weights_path(stem).is_file(), f"{weights_path(stem)} is not shipped"
     f = fixed_set
     pred = registry.make(name, None, resolution=15 / 64, seed=0).predict(
@@ -43,7 +43,9 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
         assert 0.0 <= pred.confidence.min() and pred.confidence.max() <= 1.0
 
 
-@pytest.mark.parametrize("name", ["4cnet", "4cnet-nocn", "4cnet-paper", "unet-reg", "aem", "taem"])
+@pytest.mark.parametrize(
+    "name", ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-paper", "unet-reg", "aem", "taem"]
+)
 def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
     from testbed.terrain import TerrainConfig
     from testbed.trial import Trial, TrialConfig
@@ -61,3 +63,19 @@ def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
     assert s["timers"]["prediction"] > 0
     for r in s["robots"]:
         assert r["energy_used"] <= r["energy_budget"] + 0.15
+
+
+def test_shipped_4cnet_beats_unet_reg_on_obstacles_within_5_percent_mse(fixed_set):
+    # The obstacle head's measured effect (docs/training.md), checked on the fixed set.
+    f = fixed_set
+    got = {}
+    for name in ("unet-reg", "4cnet"):
+        p = registry.make(name, None, resolution=15 / 64, seed=0).predict(
+            f["obs"], f["mask"], f["traj"]
+        )
+        m = metrics.evaluate(p.image, f["truth"], f["mask"], f["traj"], p.threshold)
+        got[name] = {k: float(np.nanmean(v)) for k, v in m.items()}
+    ours, reg = got["4cnet"], got["unet-reg"]
+    assert ours["oiou_unobserved"] > reg["oiou_unobserved"] + 0.01, got
+    assert ours["mse_unobserved"] <= 1.05 * reg["mse_unobserved"], got
+    assert ours["vts_unobserved"] >= reg["vts_unobserved"], got

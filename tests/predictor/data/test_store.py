@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from predictor.data import DatasetError, MapDataset, describe, generate, make_map_samples
-from predictor.data.store import MANIFEST
+from predictor.data.store import MANIFEST, val_test_maps
 from tests.predictor.data.conftest import SEED, TINY
 
 
@@ -89,7 +89,19 @@ def test_missing_manifest_or_version_mismatch_names_the_path(tiny_copy: Path) ->
 def test_describe_and_split_argument(tiny_dir: Path) -> None:
     text = describe(tiny_dir)
     assert "tiny" in text and "12 (train" in text and "3," in text
-    with pytest.raises(ValueError, match="split"):
-        MapDataset(tiny_dir, split="val")
+    with pytest.raises(ValueError, match="split must be one of train, val, test"):
+        MapDataset(tiny_dir, split="validation")
     with pytest.raises(IndexError):
         MapDataset(tiny_dir, split="test", verify=False)[100]
+
+
+def test_val_and_test_split_the_held_out_maps(tiny_dir: Path) -> None:
+    held = MapDataset(tiny_dir, split="heldout", verify=False)
+    val = MapDataset(tiny_dir, split="val", verify=False)
+    test = MapDataset(tiny_dir, split="test", verify=False)
+    train = MapDataset(tiny_dir, split="train", verify=False)
+    assert len(val) + len(test) == len(held) == held.manifest["counts"]["test"]
+    assert len(train) + len(held) == held.manifest["counts"]["total"]
+    assert not set(val.map_ids[val.global_indices]) & set(test.map_ids[test.global_indices])
+    v, t = val_test_maps([9, 2, 5, 7, 1])
+    assert v.tolist() == [2, 7] and t.tolist() == [1, 5, 9]
