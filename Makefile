@@ -38,7 +38,7 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet train reg --minutes 12
 	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 12
 	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-mpn --data data/small --out data/small-pm
-	$(VENV)/bin/fourcnet train cn --minutes 5
+	$(VENV)/bin/fourcnet train cn --minutes 3
 	$(VENV)/bin/fourcnet train obstacle --minutes 15
 	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12
 	$(VENV)/bin/fourcnet train aem --minutes 4

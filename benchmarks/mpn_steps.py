@@ -2,7 +2,7 @@
 
     python -m benchmarks.mpn_steps [--n 100] [--out benchmarks/out/mpn_steps.json]
 
-For the shipped ``4cnet`` MPN and ``4cnet-paper``: unobserved-region MSE, OIOU and FSIM on the
+For the shipped ``4cnet`` MPN (without its obstacle head) and ``4cnet-paper``: unobserved-region MSE, OIOU and FSIM on the
 first ``--n`` test samples (CSP 100 %) at 1, 2, 4, 8 and 30 steps with one sample, and at
 one step with the mean of 4 and 8 samples; plus the wall time per sample.
 """
@@ -46,6 +46,7 @@ def main() -> None:
                 use_cn=False,
                 steps=steps,
                 samples=k,
+                obstacle_head=False,  # the MPN's own map: what the steps change
             )
             t0 = time.perf_counter()
             pred = p.predict(obs, mask, traj)

@@ -2,9 +2,9 @@
 
     python -m benchmarks.predictor_speed [--repeats 5] [--out benchmarks/out/predictor_speed.json]
 
-Times the trajectory encoder, the MPN at 1, 2, 4 and 30 sampling steps, the CN, and the
-end-to-end ``4cnet`` predictor on a 15 x 15 m robot map (150 x 150 at 0.1 m, resampled to
-64 x 64), at batch 1 and 6 (robots), fp32, median of ``--repeats``. Also inpaint and DB if
+Times the trajectory encoder, the MPN at 1, 2, 4 and 30 sampling steps, the obstacle head,
+the CN, and the end-to-end ``4cnet`` predictor on a 15 x 15 m robot map (150 x 150 at
+0.1 m, resampled to 64 x 64), at batch 1 and 6 (robots), fp32, median of ``--repeats``. Also inpaint and DB if
 available. Target for ``small``: end-to-end under 150 ms per robot.
 """
 
@@ -21,7 +21,7 @@ from predictor import registry
 from predictor.consistency import sample, sample_steps
 from predictor.learned import FourCNet
 from predictor.train.mpn import mpn_cond
-from predictor.train.regression import reg_forward
+from predictor.train.regression import obstacle_logits, reg_forward
 from testbed.runio import write_json_atomic
 
 
@@ -55,6 +55,8 @@ def _measure(p: FourCNet, b: int, rng: np.random.Generator, repeats: int) -> dic
             ),
             max(1, repeats // 2),
         )
+    if p.head is not None:
+        r["obstacle_head"] = _median_ms(lambda: obstacle_logits(p.head, p.traj, batch), repeats)
     if p.cn is not None:
         x = torch.cat([obs, traj, mask], 1)
         r["cn"] = _median_ms(lambda: p.cn(x), repeats)

@@ -139,7 +139,15 @@ class ModelPreset:
 
 PRESETS = {
     "small": ModelPreset(
-        "small", 64, EncoderConfig(stem_stride=2), MPNConfig(), RegConfig(), CNConfig(), AEMConfig()
+        "small",
+        64,
+        EncoderConfig(stem_stride=2),
+        MPNConfig(),
+        RegConfig(),
+        # CN depth 2, not the paper's 6: at equal CPU time it had the lower CN MSE and the
+        # better error ranking (docs/training.md, CN depth study).
+        CNConfig(depth=2),
+        AEMConfig(),
     ),
     "paper": ModelPreset(
         "paper",

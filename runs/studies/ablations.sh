@@ -96,7 +96,7 @@ for depth in 2 4 6; do
     echo "$(stamp) cn depth $depth"
     mkdir -p "$dir/weights"
     cp $W/mpn_small.* $W/traj_encoder_small.* "$dir/weights/"
-    $FC train cn --cn-depth $depth --minutes "$CN_MINUTES" --steps 100000 --weights-dir "$dir/weights" \
+    $FC train cn --cn-depth "$depth" --minutes "$CN_MINUTES" --steps 100000 --weights-dir "$dir/weights" \
       --run-dir "$dir/train"
   fi
 done
