@@ -2,9 +2,10 @@
 
     python -m benchmarks.mpn_steps [--n 100] [--out benchmarks/out/mpn_steps.json]
 
-For the shipped ``4cnet`` MPN (without its obstacle head) and ``4cnet-paper``: unobserved-region MSE, OIOU and FSIM on the
-first ``--n`` test samples (CSP 100 %) at 1, 2, 4, 8 and 30 steps with one sample, and at
-one step with the mean of 4 and 8 samples; plus the wall time per sample.
+For the shipped ``4cnet`` MPN (without its obstacle head) and ``4cnet-paper``:
+unobserved-region MSE, OIOU and FSIM on the first ``--n`` test samples (CSP 100 %) at 1, 2,
+4, 8 and 30 steps with one sample, and at one step with the mean of 4 and 8 samples; plus
+the wall time per sample.
 """
 
 from __future__ import annotations

@@ -4,8 +4,8 @@
 
 Times the trajectory encoder, the MPN at 1, 2, 4 and 30 sampling steps, the obstacle head,
 the CN, and the end-to-end ``4cnet`` predictor on a 15 x 15 m robot map (150 x 150 at
-0.1 m, resampled to 64 x 64), at batch 1 and 6 (robots), fp32, median of ``--repeats``. Also inpaint and DB if
-available. Target for ``small``: end-to-end under 150 ms per robot.
+0.1 m, resampled to 64 x 64), at batch 1 and 6 (robots), fp32, median of ``--repeats``.
+Also inpaint and DB if available. Target for ``small``: end-to-end under 150 ms per robot.
 """
 
 from __future__ import annotations
