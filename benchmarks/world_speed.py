@@ -42,8 +42,7 @@ def _fresh(n: int, seed: int, **kw) -> TeamSim:
 
 def _loop_rtf(n: int, seed: int, seconds: float, **kw) -> tuple[float, TeamSim]:
     """Return the best real-time factor of REPEATS runs (the machine is shared and noisy)."""
-    best = max((_loop_once(n, seed, seconds, **kw) for _ in range(REPEATS)), key=lambda r: r[0])
-    return best
+    return max((_loop_once(n, seed, seconds, **kw) for _ in range(REPEATS)), key=lambda r: r[0])
 
 
 def _loop_once(n: int, seed: int, seconds: float, **kw) -> tuple[float, TeamSim]:

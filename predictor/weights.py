@@ -18,6 +18,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from testbed.runio import sha256_file as sha256
+from testbed.runio import write_json_atomic
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "weights"
 
@@ -41,12 +42,7 @@ def save_weights(
     save_file(state, tmp)
     os.replace(tmp, path)
     side = path.with_suffix(".json")
-    record = {"config": config, **meta, "sha256": sha256(path), "file": path.name}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(record, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, side)
+    write_json_atomic(side, {"config": config, **meta, "sha256": sha256(path), "file": path.name})
     return side
 
 
@@ -61,11 +57,7 @@ def update_sidecar(path: Path, record: dict[str, Any]) -> Path:
     if record.get("sha256") != got:
         raise WeightsError(f"{path} no longer matches its sidecar's sha256; retrain it")
     side = path.with_suffix(".json")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(record, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, side)
+    write_json_atomic(side, record)
     return side
 
 

@@ -64,7 +64,7 @@ def add_train_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--calibrate-only",
         action="store_true",
-        help="reg/mpn/aem/taem: recalibrate the existing weights' obstacle threshold and "
+        help="reg/mpn/aem/taem/obstacle: recalibrate the existing weights' obstacle threshold and "
         "held-out metrics on the validation split (no training)",
     )
     p.add_argument("--run-dir", default=None)
@@ -216,13 +216,10 @@ def _recalibrate(ns: argparse.Namespace, name: str, val: ArrayData, wdir: Path) 
         traj, _ = load_traj_encoder(ns.preset, wdir)
         net, _ = _load(name, ns.preset, lambda c: c.build(traj.token_dim), RegConfig, wdir)
         meta["threshold"], meta["held_out"] = calibrate_head(ns, net, traj, val, wdir)
-        meta["calibration"] = {"split": "val", "samples": min(CALIBRATION_SAMPLES, len(val))}
-        update_sidecar(stem, meta)
-        print(f"{stem}.json: threshold {meta['threshold']:.2f}, held out {meta['held_out']}")
-        return 0
-    meta["threshold"], meta["threshold_oiou"] = calibrate(ns, name, val, wdir)
-    kept = {k: v for k, v in meta.get("held_out", {}).items() if not k.endswith("unobserved")}
-    meta["held_out"] = {**kept, **held_out(ns, name, val, wdir, meta["threshold"])}
+    else:
+        meta["threshold"], meta["threshold_oiou"] = calibrate(ns, name, val, wdir)
+        kept = {k: v for k, v in meta.get("held_out", {}).items() if not k.endswith("unobserved")}
+        meta["held_out"] = {**kept, **held_out(ns, name, val, wdir, meta["threshold"])}
     meta["calibration"] = {"split": "val", "samples": min(CALIBRATION_SAMPLES, len(val))}
     update_sidecar(stem, meta)
     print(f"{stem}.json: threshold {meta['threshold']:.2f}, held out {meta['held_out']}")

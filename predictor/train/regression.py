@@ -29,6 +29,38 @@ def masked_mse(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor) ->
     return ((pred - truth) ** 2 * region).sum() / region.sum().clamp_min(1.0)
 
 
+def _train_unet(
+    name: str,
+    loss_fn,
+    train_data: ArrayData,
+    preset: ModelPreset,
+    traj_enc,
+    cfg: TrainConfig,
+    run_dir: Path,
+    init=None,
+    resume: bool = False,
+    progress: bool = True,
+):
+    """Train a full-map U-Net of the preset's ``reg`` shape (optionally starting from
+    ``init``'s weights) on ``loss_fn(net, batch, autocast)``; return ``(net, trainer)``."""
+    torch.manual_seed(cfg.seed)
+    net = preset.reg.build(traj_enc.token_dim)
+    if init is not None:
+        net.load_state_dict(init.state_dict())
+    traj_enc.eval()
+    tr = Trainer(name, {"net": net}, cfg, run_dir)
+    if resume:
+        tr.resume()
+
+    def step() -> float:
+        idx = tr.rng.integers(0, len(train_data), cfg.batch)
+        return tr.optimise(loss_fn(net, train_data.sample(idx, tr.rng), tr.autocast))
+
+    tr.run(step, progress=progress)
+    net.eval()
+    return net, tr
+
+
 def train_reg(
     train_data: ArrayData,
     preset: ModelPreset,
@@ -39,24 +71,15 @@ def train_reg(
     progress: bool = True,
 ):
     """Train unet-reg; return ``(net, trainer)``."""
-    torch.manual_seed(cfg.seed)
-    net = preset.reg.build(traj_enc.token_dim)
-    traj_enc.eval()
-    tr = Trainer("unet-reg", {"net": net}, cfg, run_dir)
-    if resume:
-        tr.resume()
 
-    def step() -> float:
-        idx = tr.rng.integers(0, len(train_data), cfg.batch)
-        b = train_data.sample(idx, tr.rng)
-        with tr.autocast():
+    def loss(net, b, autocast) -> torch.Tensor:
+        with autocast():
             pred = reg_forward(net, traj_enc, b)
-            loss = masked_mse(pred.float(), b["truth"], 1 - b["mask"])
-        return tr.optimise(loss)
+            return masked_mse(pred.float(), b["truth"], 1 - b["mask"])
 
-    tr.run(step, progress=progress)
-    net.eval()
-    return net, tr
+    return _train_unet(
+        "unet-reg", loss, train_data, preset, traj_enc, cfg, run_dir, None, resume, progress
+    )
 
 
 def random_windows(
@@ -150,24 +173,13 @@ def train_obstacle_head(
     Regression trained with MSE hedges at obstacles (its map is a conditional mean); a head
     trained for overlap decides them, which is what OIOU and the planner's obstacle test see.
     """
-    torch.manual_seed(cfg.seed)
-    net = preset.reg.build(traj_enc.token_dim)
-    if init is not None:
-        net.load_state_dict(init.state_dict())
-    traj_enc.eval()
-    tr = Trainer("obstacle-head", {"net": net}, cfg, run_dir)
-    if resume:
-        tr.resume()
 
-    def step() -> float:
-        idx = tr.rng.integers(0, len(train_data), cfg.batch)
-        b = train_data.sample(idx, tr.rng)
+    def loss(net, b, autocast) -> torch.Tensor:
         target = (b["truth"] > 0.9).float()  # obstacle cells are 255 in the truth image
-        with tr.autocast():
+        with autocast():
             logits = obstacle_logits(net, traj_enc, b)
-        loss = bce_dice(logits.float(), target, 1 - b["mask"])
-        return tr.optimise(loss)
+        return bce_dice(logits.float(), target, 1 - b["mask"])
 
-    tr.run(step, progress=progress)
-    net.eval()
-    return net, tr
+    return _train_unet(
+        "obstacle-head", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress
+    )

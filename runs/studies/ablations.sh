@@ -27,67 +27,50 @@ if [ ! -f "$OUT/recalibrated" ]; then
   touch "$OUT/recalibrated"
 fi
 
-# 2. Table I on the test maps.
-if [ ! -f runs/out/eval/table1/table.md ] || [ runs/out/eval/table1/table.md -ot "$OUT/recalibrated" ]; then
-  echo "$(stamp) table I"
-  $FC eval --methods inpaint,db,aem,taem,unet-reg,4cnet-paper,4cnet --reference 4cnet \
-    --data data/small --split test --csp 0.25,0.5,1.0 --limit 300 --out runs/out/eval/table1 --no-progress
-fi
-
-# 3. The obstacle head of the shipped 4cnet (BCE + Dice, from unet-reg's weights), then
-#    Table I again with it (4cnet-nohead = the MPN's own obstacles, for its effect).
+# 2. The obstacle head of the shipped 4cnet (BCE + Dice, from unet-reg's weights).
 if [ ! -f $W/obstacle_head_small.json ]; then
   echo "$(stamp) obstacle head"
   $FC train obstacle --minutes "${HEAD_MINUTES:-15}" --steps 100000
 fi
-if [ ! -f runs/out/eval/table1-head/table.md ]; then
-  echo "$(stamp) table I with the obstacle head"
+
+# 3. Table I on the test maps (4cnet-nohead = 4cnet without the head, for its effect).
+if [ ! -f runs/out/eval/table1/table.md ] || [ runs/out/eval/table1/table.md -ot $W/obstacle_head_small.json ]; then
+  echo "$(stamp) table I"
   $FC eval --methods inpaint,db,aem,taem,unet-reg,4cnet-paper,4cnet-nohead,4cnet --reference 4cnet \
-    --data data/small --split test --csp 0.25,0.5,1.0 --limit 300 --out runs/out/eval/table1-head --no-progress
+    --data data/small --split test --csp 0.25,0.5,1.0 --limit 300 --out runs/out/eval/table1 --no-progress
 fi
 
 # 4. MPN variants, each MINUTES of training. The 4cnet recipe (residual refinement of
 #    unet-reg) with each loss; then the paper recipe (no prior), where loss and architecture
 #    matter from the first step, with each loss and the Table III ablations.
-mpn_run() {  # name, extra train args...
-  local name=$1; shift
-  local dir=$OUT/mpn-$name
+mpn_run() {  # variant (4cnet | paper), name, extra train args...
+  local variant=$1 name=$2; shift 2
+  local dir=$OUT/$([ "$variant" = 4cnet ] && echo mpn || echo paper)-$name
+  # What each variant loads besides its MPN (4cnet-paper loads a CN, which changes no metric).
+  local deps=$W/unet_reg_small.* stem=mpn methods=4cnet-nocn,unet-reg
+  if [ "$variant" = paper ]; then deps=$W/cn_small.* stem=mpn_paper methods=4cnet-paper; fi
   if [ ! -f "$dir/eval/table.md" ]; then
-    echo "$(stamp) mpn $name"
+    echo "$(stamp) mpn $variant $name"
     mkdir -p "$dir/weights"
-    cp $W/traj_encoder_small.* $W/unet_reg_small.* "$dir/weights/"
-    $FC train mpn --variant 4cnet --minutes "$MINUTES" --steps 100000 --weights-dir "$dir/weights" \
-      --run-dir "$dir/train" "$@"
-    $FC eval --methods 4cnet-nocn,unet-reg --reference 4cnet-nocn --weights-dir "$dir/weights" \
-      --data data/small --split test --csp 1.0 --limit 300 --out "$dir/eval" --no-progress
-  fi
-}
-mpn_run loss-mse --loss mse
-mpn_run loss-lpips-sobel --loss lpips-sobel
-mpn_run loss-pseudo-huber --loss pseudo-huber
-paper_run() {  # name, extra train args...
-  local name=$1; shift
-  local dir=$OUT/paper-$name
-  if [ ! -f "$dir/eval/table.md" ]; then
-    echo "$(stamp) mpn paper $name"
-    mkdir -p "$dir/weights"
-    # The CN is only there because 4cnet-paper loads one (it changes no Table I metric).
-    cp $W/traj_encoder_small.* $W/cn_small.* "$dir/weights/"
-    if [ ! -f "$dir/weights/mpn_paper_small.json" ]; then
-      $FC train mpn --variant paper --minutes "$MINUTES" --steps 100000 --weights-dir "$dir/weights" \
-        --run-dir "$dir/train" "$@"
+    cp $W/traj_encoder_small.* $deps "$dir/weights/"
+    if [ ! -f "$dir/weights/${stem}_small.json" ]; then
+      $FC train mpn --variant "$variant" --minutes "$MINUTES" --steps 100000 \
+        --weights-dir "$dir/weights" --run-dir "$dir/train" "$@"
     fi
-    $FC eval --methods 4cnet-paper --reference 4cnet-paper --weights-dir "$dir/weights" \
+    $FC eval --methods "$methods" --reference "${methods%%,*}" --weights-dir "$dir/weights" \
       --data data/small --split test --csp 1.0 --limit 300 --out "$dir/eval" --no-progress
   fi
 }
-paper_run loss-lpips-sobel --loss lpips-sobel
-paper_run loss-mse --loss mse
-paper_run loss-pseudo-huber --loss pseudo-huber
-paper_run depth2 --loss lpips-sobel --channels 32,32
-paper_run depth4 --loss lpips-sobel --channels 32,32,64,64
-paper_run no-traj --loss lpips-sobel --cond none
-paper_run concat --loss lpips-sobel --cond concat
+mpn_run 4cnet loss-mse --loss mse
+mpn_run 4cnet loss-lpips-sobel --loss lpips-sobel
+mpn_run 4cnet loss-pseudo-huber --loss pseudo-huber
+mpn_run paper loss-lpips-sobel --loss lpips-sobel
+mpn_run paper loss-mse --loss mse
+mpn_run paper loss-pseudo-huber --loss pseudo-huber
+mpn_run paper depth2 --loss lpips-sobel --channels 32,32
+mpn_run paper depth4 --loss lpips-sobel --channels 32,32,64,64
+mpn_run paper no-traj --loss lpips-sobel --cond none
+mpn_run paper concat --loss lpips-sobel --cond concat
 
 # 5. CN depth (Table IV) on the shipped MPN's D_PM.
 for depth in 2 4 6; do
