@@ -1,4 +1,7 @@
-"""Time one planning cycle (frontiers + Eq. 15-17 utility + Dijkstra/A*) and A* alone.
+"""Time one planning cycle (frontiers + utility + Dijkstra/A*) and A* alone.
+
+Both utilities are timed: ``paper`` (Eq. 15-17) and ``visibility`` (LiDAR ray casting along
+each candidate path, with a 1.5 m sensing range as in the trials).
 
 Synthetic worlds: smooth seeded heights (Gaussian-filtered noise, a Diamond-square stand-in),
 blob obstacles and a partially observed mask (sensor discs along a random walk). Sizes are
@@ -38,6 +41,8 @@ from testbed.runio import write_json_atomic
 
 CASES = (("15m-0.1m", 150, 0.1), ("15m-224", 224, 15.0 / 224), ("30m-450", 450, 30.0 / 450))
 SENSOR_RANGE = 3.0  # m, radius of each observed disc along the walk
+LIDAR_RANGE = 1.5  # m, the trials' sensing range the visibility utility casts to
+UTILITIES = ("paper", "visibility")
 TARGET_CYCLE_MS = 50.0  # per robot on 150 x 150
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "planner_speed.json"
 
@@ -130,12 +135,12 @@ def timed(fn: Callable[[], object], repeats: int) -> tuple[float, object]:
     return statistics.median(samples), result
 
 
-def bench_case(name: str, n: int, resolution: float, repeats: int) -> dict:
-    """Return the timings (ms) and sizes of one synthetic world."""
-    cfg = PlannerConfig()
+def bench_case(name: str, n: int, resolution: float, repeats: int, utility: str) -> dict:
+    """Return the timings (ms) and sizes of one synthetic world under one utility."""
+    cfg = PlannerConfig(utility=utility, sensor_range=LIDAR_RANGE)
     belief, start = synthetic_world(n, resolution, seed=n)
     pose = (*belief.grid.cell_to_world(np.asarray(start)), 0.0)
-    row: dict = {"case": name, "cells": f"{n}x{n}", "resolution_m": resolution}
+    row: dict = {"case": name, "utility": utility, "cells": f"{n}x{n}", "resolution_m": resolution}
     row["observed_frac"] = float(belief.observed.mean())
 
     frontier_ms, frontiers = timed(
@@ -194,9 +199,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7, help="timed calls per measurement")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON report path")
     args = parser.parse_args()
-    rows = [bench_case(name, n, res, args.repeats) for name, n, res in CASES]
+    rows = [
+        bench_case(name, n, res, args.repeats, utility)
+        for utility in UTILITIES
+        for name, n, res in CASES
+    ]
     cols = [
         ("case", "{}"),
+        ("utility", "{}"),
         ("cells", "{}"),
         ("frontiers", "{}"),
         ("frontiers_ms", "{:.1f}"),
@@ -215,9 +225,14 @@ def main() -> None:
     print("  ".join(key.rjust(wd) for (key, _), wd in zip(cols, widths, strict=True)))
     for t in table:
         print("  ".join(v.rjust(wd) for v, wd in zip(t, widths, strict=True)))
-    cycle = rows[0]["plan_cycle_ms"]
-    verdict = "meets" if cycle < TARGET_CYCLE_MS else "misses"
-    print(f"150x150 planning cycle {cycle:.1f} ms {verdict} the {TARGET_CYCLE_MS:.0f} ms target")
+    for r in rows:
+        if r["cells"] == "150x150":
+            cycle = r["plan_cycle_ms"]
+            verdict = "meets" if cycle < TARGET_CYCLE_MS else "misses"
+            print(
+                f"150x150 planning cycle ({r['utility']}) {cycle:.1f} ms {verdict} the "
+                f"{TARGET_CYCLE_MS:.0f} ms target"
+            )
     report = {
         "machine": {"python": platform.python_version(), "processor": platform.processor()},
         "repeats": args.repeats,

@@ -18,6 +18,9 @@ WEIGHT_PRESETS: dict[str, tuple[float, float, float]] = {
     "paper-tuned": (4.0, -1.0, -5.0),
 }
 
+UTILITIES = ("paper", "visibility")
+DEFAULT_SENSOR_RANGE = 1.5  # m, the paper's simulated LiDAR range
+
 JACKAL_MAX_SPEED = 2.0  # m/s, Clearpath Jackal top speed
 JACKAL_MAX_YAW_RATE = 4.0  # rad/s, generous bound on a skid-steer Jackal's turn rate
 
@@ -48,13 +51,50 @@ class PlannerConfig:
     custom_weights: tuple[float, float, float] | None = None
     """Explicit signed (alpha, beta, gamma) overriding `weight_preset`; None to use the preset."""
 
+    utility: str = "visibility"
+    """Frontier scoring: ``"paper"`` = Eq. 15-17 (alpha I + beta T + gamma D, I a disc at the
+    goal; the paper's table), ``"visibility"`` = what the LiDAR would newly see along the path
+    and at the goal, ray-cast through the belief (predicted obstacles occlude; unobserved
+    cells weighted by traversability x uncertainty; teammate-covered cells discounted), per
+    unit of Eq. 1 energy: U = gain / (energy + rate_offset). See planner/visibility.py."""
+
+    sensor_range: float | None = None
+    """Sensing radius in metres the visibility gain ray-casts to; None = the LiDAR's
+    ``range_max`` (a trial fills it in; standalone, the paper's simulated 1.5 m);
+    > 0 and <= 20."""
+
+    view_step: float = 0.5
+    """Spacing in metres of the viewpoints sampled along a candidate path (visibility
+    utility); > 0 and <= 5."""
+
+    teammate_weight: float = 0.2
+    """Weight kept by unobserved cells within sensing range of a received teammate trajectory
+    point (visibility utility): 1 ignores teammates, 0 treats what they passed as seen;
+    in [0, 1]."""
+
+    teammate_radius: float = 3.0
+    """Radius in metres around each received teammate trajectory point within which
+    unobserved cells keep only `teammate_weight` (visibility utility): the teammate saw
+    about its sensing range around where it drove, and explores on near where it was last
+    heard; > 0 and <= 20."""
+
+    rate_offset: float = 0.3
+    """Energy units added to a candidate's path energy in the visibility utility's
+    gain / (energy + rate_offset), so a near goal with a sliver of gain does not win by its
+    tiny cost alone; >= 0 and <= 100."""
+
+    goal_spacing: float = 1.0
+    """Spacing in metres of the goals a frontier cluster offers under the visibility utility
+    (one per bucket of this size along the frontier; the paper utility uses one goal per
+    cluster); > 0 and <= 20."""
+
     info_radius: float = 1.0
     """Eq. 16 radius ``d_r`` in metres of the disc around a frontier goal; > 0 and <= 10."""
 
     min_frontier_size: int = 5
     """Frontier clusters with fewer cells are dropped; 1 to 10000 cells."""
 
-    max_candidates: int = 20
+    max_candidates: int = 40
     """Frontier clusters evaluated per planning cycle, cheapest path energy first; 1 to 1000."""
 
     goal_tolerance: float = 0.3
@@ -125,6 +165,18 @@ class PlannerConfig:
                     "PlannerConfig.custom_weights must be three finite numbers "
                     f"(alpha, beta, gamma), got {self.custom_weights!r}"
                 )
+        if self.utility not in UTILITIES:
+            raise ValueError(
+                f"PlannerConfig.utility must be one of {', '.join(UTILITIES)}, "
+                f"got {self.utility!r}"
+            )
+        if self.sensor_range is not None:
+            _check_range("sensor_range", self.sensor_range, 0.0, 20.0, low_open=True)
+        _check_range("view_step", self.view_step, 0.0, 5.0, low_open=True)
+        _check_range("teammate_weight", self.teammate_weight, 0.0, 1.0)
+        _check_range("teammate_radius", self.teammate_radius, 0.0, 20.0, low_open=True)
+        _check_range("rate_offset", self.rate_offset, 0.0, 100.0)
+        _check_range("goal_spacing", self.goal_spacing, 0.0, 20.0, low_open=True)
         _check_range("info_radius", self.info_radius, 0.0, 10.0, low_open=True)
         _check_int("min_frontier_size", self.min_frontier_size, 1, 10000)
         _check_int("max_candidates", self.max_candidates, 1, 1000)
@@ -143,6 +195,11 @@ class PlannerConfig:
         _check_range("lookahead", self.lookahead, 0.0, 10.0, low_open=True)
         _check_range("replan_improvement", self.replan_improvement, 0.0, 10.0)
         _check_range("stuck_timeout", self.stuck_timeout, 0.0, 1e4, low_open=True)
+
+    @property
+    def sensing_radius(self) -> float:
+        """Return the visibility utility's sensing radius in metres (`sensor_range` or 1.5)."""
+        return DEFAULT_SENSOR_RANGE if self.sensor_range is None else float(self.sensor_range)
 
     @property
     def weights(self) -> tuple[float, float, float]:

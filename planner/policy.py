@@ -21,7 +21,14 @@ import numpy as np
 from planner.config import PlannerConfig
 from planner.elastic_band import ElasticBand
 from planner.frontiers import find_frontiers
-from planner.utility import Belief, Candidate, cost_field, evaluate_frontiers, evaluate_goal
+from planner.utility import (
+    Belief,
+    Candidate,
+    cost_field,
+    evaluate_frontiers,
+    evaluate_goal,
+    sweep_gain,
+)
 
 _PROGRESS_WINDOW = 30  # path points searched ahead of the last progress index per tick
 _PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stuck timer
@@ -43,6 +50,10 @@ class ExplorationPolicy:
         self._abandoned = 0
         self._reached: list[np.ndarray] = []
         self._done = False
+        self._goal_energy: float | None = None  # energy left when the held goal was chosen
+        self._last_energy: float | None = None
+        self._pending_abandon: float | None = None
+        self._energy_abandoned = 0.0
 
     @property
     def goal(self) -> Candidate | None:
@@ -75,6 +86,11 @@ class ExplorationPolicy:
         return self._abandoned
 
     @property
+    def energy_abandoned(self) -> float:
+        """Return the Eq. 1 energy spent pursuing goals that were later abandoned (stuck)."""
+        return self._energy_abandoned
+
+    @property
     def done(self) -> bool:
         """Return True once a planning cycle found no reachable, affordable frontier."""
         return self._done
@@ -92,23 +108,37 @@ class ExplorationPolicy:
         """
         cfg = self.config
         robot_xy = np.asarray(pose_xy_yaw[:2], dtype=np.float64)
+        if self._pending_abandon is not None and energy_left is not None:
+            self._energy_abandoned += max(0.0, self._pending_abandon - float(energy_left))
+        self._pending_abandon = None
+        self._last_energy = None if energy_left is None else float(energy_left)
         if self._goal_xy is not None and self._within(robot_xy, self._goal_xy):
             self._reached.append(self._goal_xy.copy())
             self._clear_goal()
         rows, cols = belief.shape
         start = belief.grid.world_to_cell(robot_xy)
         start = (int(np.clip(start[0], 0, rows - 1)), int(np.clip(start[1], 0, cols - 1)))
-        field = cost_field(belief, start, cfg, energy_left)
+        sweeping = cfg.utility == "visibility"
+        field = cost_field(belief, start, cfg, None if sweeping else energy_left)
+        sweep = sweep_gain(belief, cfg) if sweeping else None
         frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
         skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
         candidates = evaluate_frontiers(
-            belief, frontiers, start, cfg, energy_left, field=field, skip_near=skip
+            belief, frontiers, start, cfg, energy_left, field=field, skip_near=skip, sweep=sweep
         )
         held = None
         if self._goal is not None:
-            held = evaluate_goal(belief, field, self._goal.goal, cfg, self._goal.frontier_size)
+            held = evaluate_goal(
+                belief,
+                field,
+                self._goal.goal,
+                cfg,
+                self._goal.frontier_size,
+                sweep=sweep,
+                energy_left=energy_left,
+            )
             budget = math.inf if energy_left is None else energy_left
-            if held is not None and held.cost > budget:
+            if held is not None and (held.info <= 0 if sweeping else held.cost > budget):
                 held = None
         choice = self._choose(held, candidates)
         if choice is None:
@@ -141,6 +171,7 @@ class ExplorationPolicy:
         if self._stalled > self.config.stuck_timeout:
             self._reached.append(self._goal_xy.copy())
             self._abandoned += 1
+            self._pending_abandon = self._goal_energy
             self._clear_goal()
             self._band_xy = np.zeros((0, 2))
             return 0.0, 0.0
@@ -173,6 +204,7 @@ class ExplorationPolicy:
         grid = belief.grid
         if self._goal is None or tuple(self._goal.goal) != tuple(candidate.goal):
             self._best_gap, self._stalled = math.inf, 0.0
+            self._goal_energy = self._last_energy
         self._goal = candidate
         self._goal_xy = grid.cell_to_world(np.asarray(candidate.goal, dtype=np.float64))
         self._path_xy = grid.cell_to_world(candidate.path.cells)

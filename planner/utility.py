@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from scipy import ndimage
 
 from planner.astar import (
     GridPath,
@@ -41,6 +42,7 @@ from planner.astar import (
 from planner.astar import path_to as _path_to
 from planner.config import PlannerConfig
 from planner.frontiers import Frontier, reachable_goal
+from planner.visibility import SweepGain, viewpoints
 from testbed.maps import OBSTACLE_THRESHOLD, Z_MAX, GridMap, image_to_heights
 
 
@@ -57,6 +59,9 @@ class Belief:
     obstacle_prob: float ``[H, W]`` in [0, 1] obstacle probability, or None to use the image.
     threshold: image value above which a cell is an obstacle (the predictor's calibrated one).
     z_max: elevation range in metres the image is normalised by.
+    trajectories: float ``[H, W]``, nonzero on cells of teammate trajectory points this robot
+        received (the trajectory image), or None; the visibility utility discounts what lies
+        within sensing range of them.
     """
 
     image: np.ndarray
@@ -67,12 +72,13 @@ class Belief:
     obstacle_prob: np.ndarray | None = None
     threshold: float = OBSTACLE_THRESHOLD
     z_max: float = Z_MAX
+    trajectories: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         shape = np.shape(self.image)
         if len(shape) != 2:
             raise ValueError(f"Belief.image must be 2-D, got shape {shape}")
-        for name in ("observed", "confidence", "obstacle_prob"):
+        for name in ("observed", "confidence", "obstacle_prob", "trajectories"):
             value = getattr(self, name)
             if value is not None and np.shape(value) != shape:
                 raise ValueError(f"Belief.{name} shape {np.shape(value)} != image shape {shape}")
@@ -161,6 +167,9 @@ class Candidate:
     utility: U of Eq. 15.
     path: the minimum-energy grid path from the robot to `goal`.
     frontier_size: cells in the goal's frontier cluster (0 when not from a cluster).
+
+    With the visibility utility, `info` is the gain in m^2 (weighted cells seen along the
+    affordable part of the path and at the goal) and `utility` is info / (energy + offset).
     """
 
     goal: tuple[int, int]
@@ -212,6 +221,23 @@ def information_gain(density: np.ndarray, goal: tuple[int, int], radius_cells: f
     return float(density[window][sub].sum() / area)
 
 
+def sweep_gain(belief: Belief, config: PlannerConfig) -> SweepGain:
+    """Return the `SweepGain` of `belief`: weights, occluders and the sensing radius.
+
+    Weight of a cell = Eq. 16's integrand (unobserved x traversability x uncertainty), times
+    `teammate_weight` within `teammate_radius` of a received teammate trajectory point.
+    """
+    radius = config.sensing_radius / belief.resolution
+    weights = belief.info_density()
+    if belief.trajectories is not None and config.teammate_weight < 1.0:
+        points = np.asarray(belief.trajectories) > 0
+        if points.any():
+            reach = config.teammate_radius / belief.resolution
+            covered = ndimage.binary_dilation(points, structure=disc_offsets_mask(reach))
+            weights[covered] *= config.teammate_weight
+    return SweepGain(weights, belief.obstacles, radius, belief.resolution**2)
+
+
 def evaluate_goal(
     belief: Belief,
     field: CostField,
@@ -219,25 +245,44 @@ def evaluate_goal(
     config: PlannerConfig,
     frontier_size: int = 0,
     density: np.ndarray | None = None,
+    sweep: SweepGain | None = None,
+    energy_left: float | None = None,
 ) -> Candidate | None:
-    """Return the `Candidate` for `goal` on `field`, or None if unreachable within the field."""
+    """Return the `Candidate` for `goal` on `field`, or None if unreachable within the field.
+
+    `config.utility` picks the score: Eq. 15-17 (``paper``; `density` is Eq. 16's integrand,
+    computed when None) or gain per energy (``visibility``; `sweep` computed when None, gain
+    counted along the part of the path `energy_left` pays for).
+    """
     goal = (int(goal[0]), int(goal[1]))
     cells = field.path_to(goal)
     if cells is None:
         return None
-    if density is None:
-        density = belief.info_density()
     path = grid_path(
         cells, belief.heights, belief.resolution, config.distance_cost, config.climb_cost
     )
     rows, cols = belief.shape
     diagonal = math.hypot(rows, cols)
-    info = information_gain(density, goal, config.info_radius / belief.resolution)
     trav = float(np.asarray(belief.heights, dtype=np.float64)[cells[:, 0], cells[:, 1]].sum())
     t_norm = trav / (belief.z_max * diagonal)
     d_norm = path.length_m / (belief.resolution * diagonal)
-    alpha, beta, gamma = config.weights
-    utility = alpha * info + beta * t_norm + gamma * d_norm
+    if config.utility == "visibility":
+        if sweep is None:
+            sweep = sweep_gain(belief, config)
+        budget = math.inf if energy_left is None else float(energy_left)
+        paid = cells[field.cost[cells[:, 0], cells[:, 1]] <= budget]
+        if paid.shape[0] == 0:
+            paid = cells[:1]
+        views = viewpoints(paid, config.view_step / belief.resolution)
+        info = sweep.gain(views)
+        spend = min(path.cost, budget)
+        utility = info / (spend + config.rate_offset + 1e-9)
+    else:
+        if density is None:
+            density = belief.info_density()
+        info = information_gain(density, goal, config.info_radius / belief.resolution)
+        alpha, beta, gamma = config.weights
+        utility = alpha * info + beta * t_norm + gamma * d_norm
     return Candidate(
         goal, info, trav, path.length_m, t_norm, d_norm, path.cost, utility, path, frontier_size
     )
@@ -251,6 +296,7 @@ def evaluate_frontiers(
     energy_left: float | None = None,
     field: CostField | None = None,
     skip_near: np.ndarray | None = None,
+    sweep: SweepGain | None = None,
 ) -> list[Candidate]:
     """Return reachable, affordable frontier candidates sorted by utility, best first.
 
@@ -259,27 +305,67 @@ def evaluate_frontiers(
     (energy units) and farther than `goal_tolerance` from every world point of `skip_near`
     ``[K, 2]`` (metres); frontiers with no such member are skipped. Of the rest, the
     `max_candidates` cheapest in path energy (larger cluster first on ties) are scored.
+    With the visibility utility a goal beyond the budget stays a candidate: the robot spends
+    what is left on the way, and only the part of the path it pays for counts.
     """
+    sweeping = config.utility == "visibility"
     if field is None:
-        field = cost_field(belief, start_cell, config, energy_left)
+        field = cost_field(belief, start_cell, config, None if sweeping else energy_left)
     budget = math.inf if energy_left is None else float(energy_left)
-    allowed = np.isfinite(field.cost) & (field.cost <= budget)
+    allowed = np.isfinite(field.cost)
+    if not sweeping:
+        allowed &= field.cost <= budget
     if skip_near is not None:
         allowed &= ~_near_mask(belief, skip_near, config.goal_tolerance)
     options = []
     for frontier in frontiers:
-        goal = reachable_goal(frontier, allowed)
-        if goal is not None:
-            options.append((float(field.cost[goal]), -frontier.size, goal, frontier.size))
+        goals = (
+            spread_goals(frontier, allowed, config.goal_spacing / belief.resolution)
+            if sweeping
+            else [reachable_goal(frontier, allowed)]
+        )
+        for goal in goals:
+            if goal is not None:
+                options.append((float(field.cost[goal]), -frontier.size, goal, frontier.size))
     options.sort()
-    density = belief.info_density()
+    density = None if sweeping else belief.info_density()
+    if sweeping and sweep is None:
+        sweep = sweep_gain(belief, config)
     candidates = []
     for _, _, goal, size in options[: config.max_candidates]:
-        candidate = evaluate_goal(belief, field, goal, config, size, density)
-        if candidate is not None and candidate.cost <= budget:
+        candidate = evaluate_goal(
+            belief, field, goal, config, size, density, sweep=sweep, energy_left=energy_left
+        )
+        if candidate is None:
+            continue
+        if sweeping and candidate.info > 0 or not sweeping and candidate.cost <= budget:
             candidates.append(candidate)
     candidates.sort(key=lambda c: -c.utility)
     return candidates
+
+
+def spread_goals(
+    frontier: Frontier, allowed: np.ndarray, spacing_cells: float
+) -> list[tuple[int, int]]:
+    """Return reachable member cells of `frontier` about `spacing_cells` apart (at least one).
+
+    Members are bucketed on a square grid of `spacing_cells`; each bucket offers the allowed
+    member nearest its bucket's mean, so a long frontier offers goals along its length.
+    """
+    cells = frontier.cells[allowed[frontier.cells[:, 0], frontier.cells[:, 1]]]
+    if cells.shape[0] == 0:
+        return []
+    k = max(1.0, float(spacing_cells))
+    keys = np.floor(cells / k).astype(np.int64)
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    goals = []
+    for b in range(int(inverse.max()) + 1):
+        members = cells[inverse == b]
+        centre = members.mean(axis=0)
+        best = members[int(np.argmin(((members - centre) ** 2).sum(axis=1)))]
+        goals.append((int(best[0]), int(best[1])))
+    return sorted(goals)
 
 
 def _near_mask(belief: Belief, points_xy: np.ndarray, radius: float) -> np.ndarray:

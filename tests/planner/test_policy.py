@@ -13,6 +13,7 @@ from planner.policy import ExplorationPolicy
 from planner.utility import Belief
 
 RES = 0.1  # m per cell
+PAPER = PlannerConfig(utility="paper")  # the Eq. 15-17 behaviour these tests pin down
 
 
 def east_unknown_belief(confidence=None) -> Belief:
@@ -30,7 +31,7 @@ def band_belief(confidence=None) -> Belief:
 
 
 def test_goal_on_the_eastern_frontier():
-    policy = ExplorationPolicy(PlannerConfig())
+    policy = ExplorationPolicy(PAPER)
     cand = policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
     assert cand is not None
     assert cand.goal[1] == 29
@@ -43,7 +44,7 @@ def test_goal_on_the_eastern_frontier():
 
 
 def test_tiny_energy_budget_gives_no_goal():
-    policy = ExplorationPolicy(PlannerConfig())
+    policy = ExplorationPolicy(PAPER)
     assert policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=0.1) is None
     assert policy.done
     assert policy.goal_xy is None and policy.path_xy.shape == (0, 2)
@@ -58,7 +59,7 @@ def test_fully_observed_map_is_done():
 
 
 def test_goal_is_kept_unless_clearly_beaten():
-    cfg = PlannerConfig(replan_improvement=0.1)
+    cfg = PlannerConfig(utility="paper", replan_improvement=0.1)
     policy = ExplorationPolicy(cfg)
     first = policy.plan(band_belief(), (3.05, 3.05, 0.0))
     assert first is not None and first.goal[1] == 39  # east is one cell nearer

@@ -34,7 +34,7 @@ def tiny_belief(confidence=True, obstacle_prob=None) -> Belief:
 
 
 def tiny_config(**kw) -> PlannerConfig:
-    return PlannerConfig(robot_radius=0.0, info_radius=1.5, **kw)
+    return PlannerConfig(utility="paper", robot_radius=0.0, info_radius=1.5, **kw)
 
 
 def test_hand_computed_utility_on_a_7x7_map():
@@ -115,7 +115,7 @@ def test_one_dijkstra_prices_all_frontiers(monkeypatch):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(utility, "costs_from", counting)
-    cands = evaluate_frontiers(belief, frontiers, (10, 10), PlannerConfig())
+    cands = evaluate_frontiers(belief, frontiers, (10, 10), PlannerConfig(utility="paper"))
     assert len(calls) == 1
     assert len(cands) == 2
     assert [c.utility for c in cands] == sorted((c.utility for c in cands), reverse=True)

@@ -1,0 +1,160 @@
+"""What a robot's LiDAR would newly see along a path: line-of-sight ray casting on a belief.
+
+The information gain of the ``visibility`` utility (MapEx-style, Ho et al. 2025): from
+viewpoints sampled along a candidate path and at its goal, every cell within the sensing
+range whose line of sight is not blocked by a believed obstacle is seen; the gain is the sum
+of a per-cell weight (unobserved x traversability x uncertainty, teammate-covered cells
+discounted) over the union of the cells seen, in square metres. Predicted obstacles occlude,
+so a better map gives a better estimate of what a path reveals.
+
+Lines of sight come from one table per sensing radius: for every cell offset in the disc, the
+offsets of the cells its line passes through (sampled every quarter cell). A viewpoint first
+keeps the disc cells with positive weight, so near the robot (mostly observed) almost no line
+is tested. `visible_reference` is the slow per-line twin the tests compare against.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+_SUBSTEP = 0.25  # cells between samples along a line of sight
+
+
+@lru_cache(maxsize=16)
+def ray_table(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(targets int[K, 2], lines int[K, L, 2])`` row/col offsets for a disc.
+
+    `targets` are the cells whose centre lies within `radius_cells` of the origin cell's
+    centre (the origin excluded); ``lines[k]`` are the cells strictly between the origin and
+    ``targets[k]`` that its centre-to-centre segment passes, padded with the origin (0, 0),
+    which never occludes.
+    """
+    r = int(math.floor(radius_cells))
+    rr, cc = np.mgrid[-r : r + 1, -r : r + 1]
+    inside = (rr**2 + cc**2 <= radius_cells**2) & ((rr != 0) | (cc != 0))
+    targets = np.stack([rr[inside], cc[inside]], axis=1).astype(np.int64)
+    lines: list[list[tuple[int, int]]] = []
+    for dr, dc in targets:
+        n = max(1, int(math.ceil(math.hypot(dr, dc) / _SUBSTEP)))
+        t = np.arange(1, n) / n
+        pts = np.stack([np.rint(t * dr), np.rint(t * dc)], axis=1).astype(np.int64)
+        seen: list[tuple[int, int]] = []
+        for p in map(tuple, pts):
+            if p != (0, 0) and p != (int(dr), int(dc)) and (not seen or seen[-1] != p):
+                seen.append(p)
+        lines.append(seen)
+    length = max(1, max(len(x) for x in lines))
+    table = np.zeros((len(lines), length, 2), dtype=np.int64)
+    for k, cells in enumerate(lines):
+        if cells:
+            table[k, : len(cells)] = cells
+    return targets, table
+
+
+def visible(
+    occluders: np.ndarray, view: tuple[int, int], radius_cells: float, candidates: np.ndarray
+) -> np.ndarray:
+    """Return flat indices of the cells of `candidates` seen from `view` (bool mask in, ids out).
+
+    `occluders` is a bool ``[H, W]`` mask of cells that block sight (they are seen themselves);
+    `candidates` a bool ``[H, W]`` mask of the cells worth testing (e.g. positive weight); only
+    those within `radius_cells` of `view` are tested.
+    """
+    rows, cols = occluders.shape
+    targets, lines = ray_table(float(radius_cells))
+    r0, c0 = int(view[0]), int(view[1])
+    tr = targets[:, 0] + r0
+    tc = targets[:, 1] + c0
+    inb = (tr >= 0) & (tr < rows) & (tc >= 0) & (tc < cols)
+    keep = np.flatnonzero(inb)
+    keep = keep[candidates[tr[keep], tc[keep]]]
+    if keep.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    # A line between two in-bounds cells stays in bounds (the grid is convex).
+    lr = lines[keep, :, 0] + r0
+    lc = lines[keep, :, 1] + c0
+    blocked = occluders[lr, lc].any(axis=1)
+    seen = keep[~blocked]
+    return tr[seen] * cols + tc[seen]
+
+
+def visible_reference(
+    occluders: np.ndarray, view: tuple[int, int], radius_cells: float
+) -> np.ndarray:
+    """Return sorted flat indices of cells seen from `view`, marching each line (slow twin)."""
+    rows, cols = occluders.shape
+    out = []
+    r = int(math.floor(radius_cells))
+    for dr in range(-r, r + 1):
+        for dc in range(-r, r + 1):
+            if (dr, dc) == (0, 0) or dr * dr + dc * dc > radius_cells**2:
+                continue
+            tr, tc = view[0] + dr, view[1] + dc
+            if not (0 <= tr < rows and 0 <= tc < cols):
+                continue
+            n = max(1, int(math.ceil(math.hypot(dr, dc) / _SUBSTEP)))
+            ok = True
+            for k in range(1, n):
+                pr = int(np.rint(k / n * dr)) + view[0]
+                pc = int(np.rint(k / n * dc)) + view[1]
+                if (pr, pc) in ((view[0], view[1]), (tr, tc)):
+                    continue
+                if occluders[pr, pc]:
+                    ok = False
+                    break
+            if ok:
+                out.append(tr * cols + tc)
+    return np.array(sorted(out), dtype=np.int64)
+
+
+def viewpoints(cells: np.ndarray, step_cells: float) -> np.ndarray:
+    """Return int ``[M, 2]`` path cells spaced about `step_cells` apart, first and last kept."""
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if cells.shape[0] <= 1:
+        return cells
+    seg = np.hypot(*np.diff(cells, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    marks = np.arange(0.0, arc[-1], step_cells)
+    idx = np.unique(np.concatenate([np.searchsorted(arc, marks), [cells.shape[0] - 1]]))
+    return cells[np.clip(idx, 0, cells.shape[0] - 1)]
+
+
+class SweepGain:
+    """Gain of paths on one belief: a cache of what each viewpoint cell sees.
+
+    weights: float ``[H, W]`` >= 0, the value of seeing each cell (0 for known cells).
+    occluders: bool ``[H, W]`` cells that block sight (believed obstacles).
+    radius_cells: sensing range in cells. cell_area: square metres per cell.
+    """
+
+    def __init__(
+        self, weights: np.ndarray, occluders: np.ndarray, radius_cells: float, cell_area: float
+    ) -> None:
+        self.weights = np.asarray(weights, dtype=np.float64)
+        self.occluders = np.asarray(occluders, dtype=bool)
+        self.radius = float(radius_cells)
+        self.cell_area = float(cell_area)
+        self._positive = self.weights > 0
+        self._flat = self.weights.ravel()
+        self._cache: dict[int, np.ndarray] = {}
+
+    def seen_from(self, cell: tuple[int, int]) -> np.ndarray:
+        """Return flat indices of positive-weight cells visible from `cell` (cached)."""
+        key = int(cell[0]) * self.weights.shape[1] + int(cell[1])
+        hit = self._cache.get(key)
+        if hit is None:
+            hit = visible(self.occluders, (int(cell[0]), int(cell[1])), self.radius, self._positive)
+            self._cache[key] = hit
+        return hit
+
+    def gain(self, views: np.ndarray) -> float:
+        """Return the summed weight (m^2) of the union of cells seen from the `views` cells."""
+        parts = [self.seen_from((int(r), int(c))) for r, c in np.asarray(views).reshape(-1, 2)]
+        parts = [p for p in parts if p.size]
+        if not parts:
+            return 0.0
+        ids = np.unique(np.concatenate(parts))
+        return float(self._flat[ids].sum() * self.cell_area)

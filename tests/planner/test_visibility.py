@@ -1,0 +1,153 @@
+"""The visibility utility: line-of-sight gain along paths, occlusion, teammates, budgets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.config import PlannerConfig
+from planner.frontiers import find_frontiers
+from planner.policy import ExplorationPolicy
+from planner.utility import Belief, cost_field, evaluate_frontiers, evaluate_goal, sweep_gain
+from planner.visibility import SweepGain, ray_table, viewpoints, visible, visible_reference
+
+RES = 0.1
+CFG = PlannerConfig(utility="visibility", sensor_range=1.5, robot_radius=0.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_visibility_matches_the_line_marching_twin(seed):
+    rng = np.random.default_rng(seed)
+    occ = rng.random((40, 40)) < 0.12
+    view = (20, 20)
+    occ[view] = False
+    fast = np.sort(visible(occ, view, 15.0, np.ones_like(occ)))
+    assert np.array_equal(fast, visible_reference(occ, view, 15.0))
+
+
+def test_ray_table_covers_the_disc_and_lines_stay_inside_it():
+    targets, lines = ray_table(15.0)
+    assert len(targets) == int((np.hypot(*np.mgrid[-15:16, -15:16]) <= 15).sum()) - 1
+    assert (np.hypot(lines[..., 0], lines[..., 1]) <= 15.0 + 1e-9).all()
+
+
+def test_a_wall_hides_what_lies_behind_it():
+    occ = np.zeros((31, 31), dtype=bool)
+    occ[:, 20] = True  # a north-south wall 5 cells east of the viewpoint
+    seen = visible(occ, (15, 15), 12.0, np.ones_like(occ))
+    cols = seen % 31
+    assert cols.max() == 20  # the wall is seen, nothing beyond it
+    free = visible(np.zeros_like(occ), (15, 15), 12.0, np.ones_like(occ))
+    assert (free % 31).max() == 27
+
+
+def test_gain_counts_unobserved_cells_once_in_square_metres():
+    weights = np.zeros((40, 40))
+    weights[:, 20:] = 1.0  # the east is unknown
+    sweep = SweepGain(weights, np.zeros((40, 40), bool), 10.0, RES**2)
+    one = sweep.gain(np.array([[20, 15]]))
+    twice = sweep.gain(np.array([[20, 15], [20, 15]]))
+    assert one == twice > 0
+    # Each cell is 0.01 m^2: the gain is the number of east cells seen times that area.
+    ids = visible(np.zeros((40, 40), bool), (20, 15), 10.0, weights > 0)
+    assert one == pytest.approx(len(ids) * RES**2)
+    # Moving east sees more of the unknown; looking from deep in the known west sees none.
+    assert sweep.gain(np.array([[20, 25]])) > one
+    assert sweep.gain(np.array([[20, 2]])) == 0.0
+
+
+def test_viewpoints_keep_both_ends_and_the_spacing():
+    cells = np.stack([np.zeros(21, int), np.arange(21)], axis=1)
+    views = viewpoints(cells, 5.0)
+    assert views[0].tolist() == [0, 0] and views[-1].tolist() == [0, 20]
+    assert np.all(np.diff(views[:, 1]) <= 5)
+    assert len(views) == 5
+
+
+def _east_unknown(obstacle_east: bool = False) -> Belief:
+    observed = np.zeros((60, 60), dtype=bool)
+    observed[:, :30] = True
+    image = np.zeros((60, 60), np.float32)
+    if obstacle_east:
+        image[:, 32] = 1.0  # a believed wall just past the eastern frontier
+        image[25:35, 32] = 0.0  # with a door
+    return Belief(image, observed, RES)
+
+
+def test_predicted_obstacles_lower_the_gain_of_a_goal():
+    start = (30, 15)
+    for_free = _east_unknown()
+    walled = _east_unknown(obstacle_east=True)
+    gains = []
+    for belief in (for_free, walled):
+        field = cost_field(belief, start, CFG)
+        cand = evaluate_goal(belief, field, (10, 29), CFG)
+        gains.append(cand.info)
+    assert gains[1] < 0.5 * gains[0]
+
+
+def test_known_cells_are_worth_nothing_and_confidence_scales_the_gain():
+    observed = np.ones((40, 40), dtype=bool)
+    belief = Belief(np.zeros((40, 40), np.float32), observed, RES)
+    assert sweep_gain(belief, CFG).gain(np.array([[20, 20]])) == 0.0
+    sure = _east_unknown()
+    half = Belief(sure.image, sure.observed, RES, confidence=np.full((60, 60), 0.5))
+    views = np.array([[30, 29]])
+    assert sweep_gain(half, CFG).gain(views) == pytest.approx(
+        0.5 * sweep_gain(sure, CFG).gain(views)
+    )
+
+
+def test_received_teammate_trajectories_are_discounted():
+    plain = _east_unknown()
+    traj = np.zeros((60, 60), np.float32)
+    traj[5:15, 35] = 1.0  # a teammate drove here (north-east)
+    told = Belief(plain.image, plain.observed, RES, trajectories=traj)
+    views = np.array([[10, 29]])
+    cfg = PlannerConfig(utility="visibility", sensor_range=1.5, teammate_weight=0.0)
+    assert sweep_gain(told, cfg).gain(views) < 0.2 * sweep_gain(plain, cfg).gain(views)
+    # Robot in the middle of the frontier: with the teammate heard, it prefers the south.
+    start = (30, 20)
+    frontiers = find_frontiers(told.observed, told.obstacles, CFG.min_frontier_size)
+    best = evaluate_frontiers(told, frontiers, start, cfg)[0]
+    assert best.goal[0] > 30
+
+
+def test_goal_beyond_the_budget_counts_only_the_paid_part_of_the_path():
+    belief = _east_unknown()
+    start = (30, 5)
+    field = cost_field(belief, start, CFG)
+    full = evaluate_goal(belief, field, (30, 29), CFG, energy_left=None)
+    short = evaluate_goal(belief, field, (30, 29), CFG, energy_left=0.5)
+    assert short.info < full.info
+    # A little budget still yields a goal: the robot spends what is left on the way.
+    policy = ExplorationPolicy(CFG)
+    assert policy.plan(belief, (1.55, 3.05, 0.0), energy_left=0.5) is not None
+
+
+def test_policy_heads_into_the_unknown_east():
+    policy = ExplorationPolicy(CFG)
+    cand = policy.plan(_east_unknown(), (1.5, 3.0, 0.0), energy_left=100.0)
+    assert cand is not None and cand.goal[1] == 29
+    assert cand.info > 0 and cand.utility == pytest.approx(
+        cand.info / (cand.cost + CFG.rate_offset), rel=1e-6
+    )
+
+
+def test_paper_mode_is_unchanged_by_the_new_fields():
+    paper = PlannerConfig(utility="paper", robot_radius=0.0)
+    belief = _east_unknown()
+    frontiers = find_frontiers(belief.observed, belief.obstacles, paper.min_frontier_size)
+    a = evaluate_frontiers(belief, frontiers, (30, 15), paper)
+    b = evaluate_frontiers(
+        belief,
+        frontiers,
+        (30, 15),
+        PlannerConfig(utility="paper", robot_radius=0.0, teammate_weight=0.0, goal_spacing=0.2),
+    )
+    assert [c.goal for c in a] == [c.goal for c in b] and len(a) == 1
+
+
+def test_bad_utility_names_the_field():
+    with pytest.raises(ValueError, match="PlannerConfig.utility"):
+        PlannerConfig(utility="greedy")
