@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 import trimesh
+from scipy import ndimage
 
 from testbed.config import ConfigError, from_dict
 from testbed.obstacles import ObstacleConfig
@@ -35,6 +36,26 @@ def test_roughness_and_range_are_configurable():
     assert np.abs(np.diff(rough, axis=1)).mean() > 1.5 * np.abs(np.diff(smooth, axis=1)).mean()
 
 
+def test_hills_blend_smooth_relief_into_the_same_range():
+    flat = generate_terrain(TerrainConfig(size=(12.0, 12.0)), seed=0).grid.heights
+    cfg = TerrainConfig(size=(12.0, 12.0), hills=0.8, hill_radius=2.0)
+    hilly = generate_terrain(cfg, seed=0).grid.heights
+    again = generate_terrain(cfg, seed=0).grid.heights
+    assert hilly.tobytes() == again.tobytes() != flat.tobytes()
+    assert hilly.min() == pytest.approx(0.0) and hilly.max() == pytest.approx(0.3, abs=1e-6)
+
+    # Hills are smooth: less of the relief is detail finer than 0.5 m.
+    def rough(h):
+        h = h.astype(np.float64)
+        return np.abs(h - ndimage.gaussian_filter(h, 5)).mean()
+
+    assert rough(hilly) < 0.7 * rough(flat)
+    with pytest.raises(ConfigError, match="TerrainConfig.hills"):
+        TerrainConfig(hills=1.5)
+    with pytest.raises(ConfigError, match="TerrainConfig.hill_radius"):
+        TerrainConfig(hill_radius=0.1)
+
+
 def test_diamond_square_shape_and_range():
     h = diamond_square(5, 0.5, np.random.default_rng(0))
     assert h.shape == (33, 33)
@@ -43,8 +64,9 @@ def test_diamond_square_shape_and_range():
 
 def test_density_is_configurable():
     lo = generate_terrain(TerrainConfig(obstacles=ObstacleConfig(fraction=0.03)), 2)
-    hi = generate_terrain(TerrainConfig(obstacles=ObstacleConfig(fraction=0.15)), 2)
-    assert lo.grid.obstacles.mean() < 0.06 < hi.grid.obstacles.mean()
+    hi = generate_terrain(TerrainConfig(obstacles=ObstacleConfig(fraction=0.10)), 2)
+    assert lo.grid.obstacles.mean() == pytest.approx(0.03, abs=0.005)
+    assert hi.grid.obstacles.mean() == pytest.approx(0.10, abs=0.005)
 
 
 def _in_convex_mesh(mesh: trimesh.Trimesh, pts: np.ndarray) -> np.ndarray:
@@ -86,7 +108,8 @@ def test_obstacles_are_non_convex_unions_of_convex_pieces():
         # A footprint is non-convex when its convex hull is much larger than the pieces.
         non_convex += hull.volume > 1.3 * sum(m.volume for m in meshes)
         assert union_area > 0
-    assert non_convex >= len(t.obstacles) // 2
+    # Trunk clusters and bent beds are far from convex; a bush's lobes mostly fill its hull.
+    assert non_convex >= len(t.obstacles) // 3
 
 
 def test_obstacles_are_0_7_m_above_terrain():

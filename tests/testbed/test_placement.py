@@ -1,0 +1,134 @@
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from testbed.config import ConfigError
+from testbed.obstacles import ObstacleConfig, rasterize
+from testbed.placement import _overlap, _poly_distance, place_obstacles
+from testbed.terrain import TerrainConfig, generate_terrain
+from testbed.worlds import trial_config
+
+GARDEN_KINDS = ("grove", "hedge", "plot", "bed", "bush", "trees")
+
+
+def _place(ocfg: ObstacleConfig, size: float = 15.0, seed: int = 0, res: float = 0.1):
+    heights = np.zeros((round(size / res), round(size / res)), np.float32)
+    obs = place_obstacles(ocfg, (size, size), np.random.default_rng(seed), heights, res)
+    return obs, rasterize(obs, heights.shape, res)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_requested_fraction_is_reached(seed):
+    # Gapped placement of the sparse kinds used to give up near 8 % whatever was asked.
+    _, mask = _place(ObstacleConfig(fraction=0.1), seed=seed)
+    assert mask.mean() == pytest.approx(0.1, abs=0.005)
+    garden = ObstacleConfig(fraction=0.2, border=0.7, kinds=GARDEN_KINDS, join=0.3)
+    _, mask = _place(garden, seed=seed)
+    assert mask.mean() == pytest.approx(0.2, abs=0.005)
+
+
+def test_impossible_fraction_raises_naming_the_reached_share():
+    cfg = ObstacleConfig(fraction=0.35, attempts=300)
+    with pytest.raises(ConfigError, match=r"fraction = 0.35: placement reached only 0\.\d+") as e:
+        _place(cfg, size=8.0)
+    assert "lower fraction" in str(e.value) and "min_gap" in str(e.value)
+
+
+def test_same_seed_same_obstacles():
+    cfg = ObstacleConfig(fraction=0.2, kinds=GARDEN_KINDS, join=0.4)
+    a, ma = _place(cfg, size=10.0, seed=3)
+    b, mb = _place(cfg, size=10.0, seed=3)
+    _, mc = _place(cfg, size=10.0, seed=4)
+    assert [o.kind for o in a] == [o.kind for o in b]
+    assert all(
+        np.array_equal(p, q)
+        for x, y in zip(a, b, strict=True)
+        for p, q in zip(x.pieces, y.pieces, strict=True)
+    )
+    assert ma.tobytes() == mb.tobytes() != mc.tobytes()
+
+
+def test_gapped_obstacles_keep_min_gap_exactly():
+    # Slow reference: every pair of pieces of different obstacles, no raster pre-check.
+    obs, _ = _place(ObstacleConfig(fraction=0.1, kinds=GARDEN_KINDS), size=8.0, seed=5)
+    assert len(obs) >= 4
+    for i, a in enumerate(obs):
+        for b in obs[i + 1 :]:
+            d = min(_poly_distance(p, q) for p in a.pieces for q in b.pieces)
+            assert d >= 0.7 - 1e-9
+
+
+def test_poly_distance_matches_a_sampled_reference():
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        p = _square(rng.uniform(0, 3, 2), rng.uniform(0.2, 1), rng.uniform(0, np.pi))
+        q = _square(rng.uniform(0, 3, 2), rng.uniform(0.2, 1), rng.uniform(0, np.pi))
+        overlap = _raster_overlap(p, q)
+        d = _poly_distance(p, q)
+        if overlap:
+            assert d == 0.0 and _overlap(p, q)
+        elif d > 0.03:
+            assert d == pytest.approx(_sampled_distance(p, q), abs=2e-3)
+
+
+def _square(c, half, ang):
+    a = ang + np.arange(4) * np.pi / 2
+    return c + half * np.column_stack([np.cos(a), np.sin(a)])
+
+
+def _raster_overlap(p, q, res=0.01):
+    lo = np.minimum(p.min(0), q.min(0))
+    hi = np.maximum(p.max(0), q.max(0))
+    xs = np.arange(lo[0], hi[0], res)
+    ys = np.arange(lo[1], hi[1], res)
+    px, py = np.meshgrid(xs, ys)
+
+    def inside(poly):
+        ok = np.ones(px.shape, bool)
+        for a, b in zip(poly, np.roll(poly, -1, 0), strict=True):
+            ok &= (b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]) >= 0
+        return ok
+
+    return bool((inside(p) & inside(q)).any())
+
+
+def _sampled_distance(p, q, n=200):
+    def boundary(poly):
+        t = np.linspace(0, 1, n, endpoint=False)[:, None]
+        return np.vstack([a + t * (b - a) for a, b in zip(poly, np.roll(poly, -1, 0), strict=True)])
+
+    bp, bq = boundary(p), boundary(q)
+    return float(np.min(np.linalg.norm(bp[:, None] - bq[None], axis=-1)))
+
+
+@pytest.mark.parametrize("world", ["garden", "dense-garden"])
+def test_joined_gardens_keep_passable_space_connected(world):
+    cfg = trial_config({"world": world, "terrain": {"size": [15.0, 15.0]}}).terrain
+    for seed in (2,):
+        g = generate_terrain(cfg, seed).grid
+        assert g.obstacles.mean() == pytest.approx(cfg.obstacles.fraction, abs=0.01)
+        # Robot centres (planner robot_radius 0.3 m) may stand > 0.3 m from obstacles and edge.
+        r = 3
+        d = np.arange(-r, r + 1)
+        disc = d[:, None] ** 2 + d[None, :] ** 2 <= r * r
+        free = ~ndimage.binary_dilation(g.obstacles, structure=disc)
+        free[:r], free[-r:], free[:, :r], free[:, -r:] = False, False, False, False
+        labels, n = ndimage.label(free, structure=np.ones((3, 3)))
+        sizes = np.bincount(labels.ravel())[1:]
+        assert sizes.max() / free.sum() > 0.97
+
+
+def test_shares_place_kinds_in_order_and_bad_shares_are_named():
+    cfg = ObstacleConfig(fraction=0.15, kinds=("hedge", "bush"), shares=(2.0, 1.0))
+    obs, mask = _place(cfg, size=12.0)
+    hedge = rasterize([o for o in obs if o.kind == "hedge"], mask.shape, 0.1).mean()
+    assert hedge == pytest.approx(0.10, abs=0.02)
+    assert {o.kind for o in obs} == {"hedge", "bush"}
+    with pytest.raises(ConfigError, match="ObstacleConfig.shares has 1 values for 2 kinds"):
+        dataclasses.replace(cfg, shares=(1.0,))
+    with pytest.raises(ConfigError, match="ObstacleConfig.join"):
+        ObstacleConfig(join=1.5)
+    with pytest.raises(ConfigError, match=r"ObstacleConfig.fraction = 0.5.*generated"):
+        TerrainConfig(obstacles=ObstacleConfig(fraction=0.5))
