@@ -34,12 +34,12 @@ clean:
 .PHONY: weights
 weights: $(STAMP)
 	$(VENV)/bin/fourcnet data generate --preset small --out data/small
-	$(VENV)/bin/fourcnet train cmtp --minutes 6
-	$(VENV)/bin/fourcnet train reg --minutes 12
-	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 12
+	$(VENV)/bin/fourcnet train cmtp --minutes 6 --promote
+	$(VENV)/bin/fourcnet train reg --minutes 12 --promote
+	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 12 --promote
 	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-mpn --data data/small --out data/small-pm
-	$(VENV)/bin/fourcnet train cn --minutes 3
-	$(VENV)/bin/fourcnet train obstacle --minutes 15
-	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12
-	$(VENV)/bin/fourcnet train aem --minutes 4
-	$(VENV)/bin/fourcnet train taem --minutes 4
+	$(VENV)/bin/fourcnet train cn --minutes 3 --promote
+	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote
+	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12 --promote
+	$(VENV)/bin/fourcnet train aem --minutes 4 --promote
+	$(VENV)/bin/fourcnet train taem --minutes 4 --promote

@@ -5,7 +5,8 @@
 
 writes ``samples.csv`` (one row per method x condition x sample), ``table.md`` (means +-
 std, Friedman and Bonferroni-corrected Wilcoxon tests), ``stats.json`` and ``figure.png``
-(Fig. 7 style) into ``--out``.
+(Fig. 7 style) into ``--out``. Mistakes in the flags, a missing dataset, weights or DB
+database raise `testbed.config.UserError` subclasses (one line, exit code 2).
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from predictor import evaluate, registry
-from predictor.data.store import SPLITS
+from predictor.data.store import SPLITS, DatasetError
+from testbed.config import ConfigError
+from testbed.runio import ensure_dir
 
 
 def add_eval_command(sub: argparse._SubParsersAction) -> None:
@@ -61,14 +64,21 @@ def run_build_db(ns: argparse.Namespace) -> int:
     from predictor.baselines.db import DEFAULT_DATABASE
     from predictor.data.store import MapDataset
 
+    if ns.count < 1:
+        raise ConfigError(f"--count = {ns.count}; keep at least 1 training map")
+    out = Path(ns.out) if ns.out else DEFAULT_DATABASE
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give the database file (e.g. db.npz)")
+    ensure_dir(out.parent, "--out")
     ds = MapDataset(ns.data, "train")
+    if len(ds) == 0:
+        raise DatasetError(f"{ns.data} has no training samples; regenerate it with more maps")
     b = ds.batch(np.arange(len(ds)))
     truth = np.asarray(b["truth"])
     # One reference per map: samples of the same map share their ground truth.
     _, first = np.unique(np.asarray(b["map_id"]), return_index=True)
     maps = truth[np.sort(first)][: ns.count]
     maps = maps.astype(np.float32) / 255.0 if maps.dtype == np.uint8 else maps
-    out = Path(ns.out) if ns.out else DEFAULT_DATABASE
     DatabasePredictor.build(maps, out)
     print(f"wrote {out}: {len(maps)} training maps of {maps.shape[1]} x {maps.shape[2]}")
     return 0
@@ -78,11 +88,16 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
     """Run the Table I evaluation; return the exit code."""
     from predictor.data.store import MapDataset
 
+    names, csps = _check_flags(ns)
     ds = MapDataset(ns.data, ns.split)
     n = len(ds) if ns.limit is None else min(ns.limit, len(ds))
-    csps = tuple(float(x) for x in ns.csp.split(","))
+    if n == 0:
+        raise DatasetError(f"{ns.data} has no samples in split {ns.split!r}; pick another --split")
     for q in csps:
-        ds.csp_index(q)  # raises naming the CSPs the dataset has
+        if not any(abs(q - c) < 1e-9 for c in ds.csp):
+            have = ", ".join(f"{c:g}" for c in ds.csp)
+            raise ConfigError(f"--csp {q:g}: {ns.data} has trajectory images at CSP {have}")
+    out = ensure_dir(Path(ns.out), "--out")
     b = ds.batch(np.arange(n))
     truth = _unit(b["truth"])
     mask = np.asarray(b["observed"], bool)
@@ -100,13 +115,11 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
             tr = trajs[idx, ds.csp_index(csps[k])].astype(np.float32)
         return t, np.where(m, t, 0.0).astype(np.float32), m, tr
 
-    names = [m.strip() for m in ns.methods.split(",") if m.strip()]
     methods = {
         m: registry.make(m, None, resolution=resolution, seed=ns.seed, weights=ns.weights_dir)
         for m in names
     }
     res = evaluate.run_eval(methods, batch_fn, n_robots, csps, progress=not ns.no_progress)
-    out = Path(ns.out)
     conds = evaluate.conditions(n_robots, csps)
     evaluate.write_csv(
         res, ds.global_indices[:n], {c: ix for c, ix, _ in conds}, out / "samples.csv"
@@ -129,6 +142,34 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
     print(table)
     print(f"wrote {out / 'table.md'}, {out / 'samples.csv'}, {out / 'figure.png'}")
     return 0
+
+
+def _check_flags(ns: argparse.Namespace) -> tuple[list[str], tuple[float, ...]]:
+    """Return (method names, CSP values) of the eval flags; raise ConfigError naming the flag."""
+    names = [m.strip() for m in ns.methods.split(",") if m.strip()]
+    if not names:
+        raise ConfigError("--methods is empty; give comma-separated predictor names")
+    choices = [m for m in registry.names() if m != "oracle"]  # the oracle needs a world
+    for m in names:
+        if m not in choices:
+            raise ConfigError(
+                f"--methods: unknown predictor {m!r}; choose from {', '.join(choices)}"
+            )
+    if len(set(names)) != len(names):
+        raise ConfigError(f"--methods {ns.methods!r} names a method twice")
+    if ns.reference is not None and ns.reference not in names:
+        raise ConfigError(f"--reference {ns.reference!r} is not one of --methods {ns.methods!r}")
+    try:
+        csps = tuple(float(x) for x in ns.csp.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"--csp {ns.csp!r}: expected numbers like 0.25,0.5,1.0") from None
+    if not csps or not all(0.0 <= q <= 1.0 for q in csps):  # also rejects NaN
+        raise ConfigError(f"--csp {ns.csp!r}: give CSP values in [0, 1], e.g. 0.25,0.5,1.0")
+    if ns.limit is not None and ns.limit < 1:
+        raise ConfigError(f"--limit = {ns.limit}; evaluate at least 1 sample")
+    if ns.figure_samples < 1:
+        raise ConfigError(f"--figure-samples = {ns.figure_samples}; show at least 1 sample")
+    return names, csps
 
 
 def _unit(x: np.ndarray) -> np.ndarray:

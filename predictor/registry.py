@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,7 +11,12 @@ from pathlib import Path
 from predictor.base import NonPredictive, Oracle, Predictor
 from predictor.baselines import DatabasePredictor, Inpaint
 from predictor.baselines.db import DEFAULT_DATABASE
+from testbed.config import UserError
 from testbed.maps import GridMap
+
+
+class DatabaseError(UserError, FileNotFoundError):
+    """The DB baseline's map database is missing or unreadable; build it with build-db."""
 
 
 @functools.lru_cache(maxsize=1)
@@ -23,12 +29,17 @@ def _db(ctx: Context) -> Predictor:
     """Return DB on ``assets/weights/db_small.npz``; raise naming the file if it is missing."""
     path = DEFAULT_DATABASE
     if not path.is_file():
-        raise FileNotFoundError(
+        raise DatabaseError(
             f"predictor 'db' needs its map database {path}, which does not exist; build it "
-            "from training-split map images with "
-            "predictor.baselines.DatabasePredictor.build(maps, path)"
+            "with `fourcnet build-db --data DATASET` (e.g. data/small)"
         )
-    return _database(path, path.stat().st_mtime_ns)
+    try:
+        return _database(path, path.stat().st_mtime_ns)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:  # broken .npz
+        raise DatabaseError(
+            f"predictor 'db': {path} is not a readable map database ({exc}); rebuild it with "
+            "`fourcnet build-db --data DATASET`"
+        ) from None
 
 
 def _learned(kind: str, **kw):

@@ -17,13 +17,14 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from testbed.config import UserError
+from testbed.runio import give_default_mode, write_json_atomic
 from testbed.runio import sha256_file as sha256
-from testbed.runio import write_json_atomic
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "weights"
 
 
-class WeightsError(RuntimeError):
+class WeightsError(UserError, RuntimeError):
     """A weights file is missing, corrupt or does not match the network asked for."""
 
 
@@ -39,8 +40,13 @@ def save_weights(
             raise WeightsError(f"refusing to save {path}: tensor {k} holds NaN/inf")
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".safetensors.tmp")
     os.close(fd)
-    save_file(state, tmp)
-    os.replace(tmp, path)
+    try:
+        save_file(state, tmp)
+        give_default_mode(Path(tmp))  # mkstemp's 0600 would hide the weights from the group
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     side = path.with_suffix(".json")
     write_json_atomic(side, {"config": config, **meta, "sha256": sha256(path), "file": path.name})
     return side
@@ -71,11 +77,17 @@ def read_sidecar(path: Path) -> dict[str, Any]:
             "`fourcnet train ...` or restore the file from the repository"
         )
     try:
-        return json.loads(side.read_text())
-    except json.JSONDecodeError as exc:
+        record = json.loads(side.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise WeightsError(
             f"{side} is not valid JSON ({exc}); restore it from the repository or retrain"
         ) from None
+    if not isinstance(record, dict) or not isinstance(record.get("config", {}), dict):
+        raise WeightsError(
+            f"{side} is not a weights sidecar (expected a JSON object with a 'config' table); "
+            "restore it from the repository or retrain"
+        )
+    return record
 
 
 def load_weights(
@@ -108,7 +120,14 @@ def load_weights(
     for k, v in state.items():
         if v.is_floating_point() and not torch.isfinite(v).all():
             raise WeightsError(f"{path}: tensor {k} holds NaN/inf; retrain")
-    missing, unexpected = model.load_state_dict(state, strict=False)
+    try:
+        missing, unexpected = model.load_state_dict(state, strict=False)
+    except RuntimeError as exc:  # shape mismatches: torch lists every tensor, not the file
+        first = next((ln.strip() for ln in str(exc).splitlines() if "size mismatch" in ln), "")
+        raise WeightsError(
+            f"{path} does not fit the network ({first or 'tensor shapes differ'}); it was "
+            "trained with another architecture: check the sidecar's config or retrain"
+        ) from None
     if missing or unexpected:
         raise WeightsError(
             f"{path} does not fit the network (missing {missing[:3]}, "

@@ -12,6 +12,8 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import math
+import numbers
 import textwrap
 import types
 import typing
@@ -22,7 +24,22 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class UserError(Exception):
+    """A mistake the user can fix (bad input, a missing or corrupt file, an occupied or
+    unwritable output folder); the message is one line naming the problem and the fix.
+
+    The ``fourcnet`` command prints it and exits with code 2, never with a traceback. Every
+    such error class (ConfigError, WeightsError, DatasetError, RunFolderError, ...) derives
+    from it.
+    """
+
+
+class RunFailed(Exception):
+    """A run that started from a valid config could not finish (physics divergence, a NaN
+    training loss); the ``fourcnet`` command prints the one-line reason and exits with 1."""
+
+
+class ConfigError(UserError, ValueError):
     """A config value or key is wrong; the message names the field and the fix."""
 
 
@@ -95,16 +112,19 @@ def _coerce(cls: type, name: str, tp: Any, value: Any) -> Any:
             f = float(value)
         except ValueError:
             raise ConfigError(f"{where}: expected an integer, got {value!r}") from None
-        if f != int(f):
+        if not math.isfinite(f) or f != int(f):
             raise ConfigError(f"{where}: expected an integer, got {value!r}")
         return int(f)
     if tp is float:
         if isinstance(value, bool):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
         try:
-            return float(value)
+            f = float(value)
         except (TypeError, ValueError):
             raise ConfigError(f"{where}: expected a number, got {value!r}") from None
+        if not math.isfinite(f):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+        return f
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected a string, got {value!r}")
@@ -129,8 +149,10 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
         return cls(**kwargs)  # type: ignore[return-value]
     except ConfigError:
         raise
-    except ValueError as exc:
-        raise ConfigError(f"{prefix}{exc}") from None
+    except (ValueError, TypeError, OverflowError) as exc:
+        # A check inside __post_init__ that is not a ConfigError: name the config it came from.
+        where = prefix.rstrip(".") or cls.__name__
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
@@ -155,14 +177,26 @@ def check_range(
     *,
     lo_open: bool = False,
 ) -> None:
-    """Raise ConfigError naming ``cls_name.name`` when ``value`` lies outside ``[lo, hi]``."""
+    """Raise ConfigError naming ``cls_name.name`` when ``value`` lies outside ``[lo, hi]``.
+
+    NaN, infinities and non-numbers are always outside (``nan <= lo`` is False, so a plain
+    comparison would let NaN through).
+    """
+    lo_s = "-inf" if lo is None else f"{lo}"
+    hi_s = "inf" if hi is None else f"{hi}"
+    br = "(" if lo_open else "["
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ConfigError(
+            f"{cls_name}.{name} = {value!r} is not a number; allowed {br}{lo_s}, {hi_s}]"
+        )
+    if not math.isfinite(value):
+        raise ConfigError(
+            f"{cls_name}.{name} = {value!r} is not a finite number; allowed {br}{lo_s}, {hi_s}]"
+        )
     bad = (lo is not None and (value <= lo if lo_open else value < lo)) or (
         hi is not None and value > hi
     )
     if bad:
-        lo_s = "-inf" if lo is None else f"{lo}"
-        hi_s = "inf" if hi is None else f"{hi}"
-        br = "(" if lo_open else "["
         raise ConfigError(
             f"{cls_name}.{name} = {value!r} is out of range; allowed {br}{lo_s}, {hi_s}]"
         )

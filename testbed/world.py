@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from testbed.config import ConfigError, check_range
+from testbed.config import ConfigError, RunFailed, check_range
 from testbed.jackal import WHEEL_RADIUS, DriveConfig, Jackal, quat_yaw, yaw_quat
 from testbed.lidar import (
     HIT_NONE,
@@ -27,9 +27,14 @@ from testbed.lidar import (
 from testbed.terrain import Terrain
 
 _WARNING_NAMES = [mujoco.mjtWarning(i).name for i in range(mujoco.mjtWarning.mjNWARNING)]
+# MuJoCo's arena (contacts, constraints, solver stack) in MB: a Jackal on the heightfield makes
+# about 360 contacts, so the default arena (about 14 MB + 0.5 MB per robot) overflows beyond
+# about 20 robots (mjWARN_CNSTRFULL, stack overflow); 32 robots need about 60 MB.
+ARENA_MB_BASE = 16
+ARENA_MB_PER_ROBOT = 3
 
 
-class PhysicsDivergence(RuntimeError):
+class PhysicsDivergence(RunFailed, RuntimeError):
     """The simulation produced a MuJoCo warning or a non-finite state; the trial is invalid."""
 
 
@@ -159,6 +164,7 @@ class World:
         arena = mjcf.RootElement(model="fourcnet_world")
         arena.option.timestep = cfg.timestep
         arena.option.integrator = "implicitfast"
+        arena.size.memory = f"{ARENA_MB_BASE + ARENA_MB_PER_ROBOT * len(starts)}M"
         arena.visual.headlight.ambient = [0.4, 0.4, 0.4]
         arena.worldbody.add("light", pos=[0, 0, 10], dir=[0, 0, -1], directional=True)
         tiles = _add_terrain(arena, terrain, cfg.tile_cells)

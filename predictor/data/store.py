@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from testbed.config import UserError
 from testbed.runio import sha256_file
 
 GENERATOR_VERSION = "fourcnet-data/1"  # bump whenever the sampling algorithm or layout changes
@@ -40,7 +41,7 @@ KIND_MAP = "map-trajectory"
 KIND_PREDICTED = "predicted"
 
 
-class DatasetError(RuntimeError):
+class DatasetError(UserError, RuntimeError):
     """A dataset on disk is missing, incomplete, corrupt or of another version."""
 
 
@@ -213,8 +214,10 @@ def load_manifest(path: Path) -> dict:
         )
     try:
         manifest = json.loads(mpath.read_text())
-    except ValueError as exc:
+    except ValueError as exc:  # JSONDecodeError and UnicodeDecodeError
         raise DatasetError(f"{mpath} is not valid JSON ({exc}); regenerate the dataset") from None
+    if not isinstance(manifest, dict):
+        raise DatasetError(f"{mpath} is not a dataset manifest (a JSON object); regenerate it")
     version = manifest.get("version")
     if version != GENERATOR_VERSION:
         raise DatasetError(
@@ -229,8 +232,54 @@ def fields_of(manifest: Mapping[str, Any]) -> tuple[Field, ...]:
     return tuple(Field(**f) for f in manifest["fields"])
 
 
+def regenerate_hint(manifest: Mapping[str, Any]) -> str:
+    """Return the advice for regenerating a dataset's damaged shards."""
+    how = manifest.get("regenerate", "rerun the generator with the same arguments")
+    return f"regenerate it (resume rewrites only the damaged shards): {how}"
+
+
+def shard_problems(path: Path, manifest: Mapping[str, Any]) -> tuple[list[str], int]:
+    """Return (one line per missing or corrupt shard file, number of files checked).
+
+    Every file the manifest lists is re-hashed (sha256, about 1 s per GB) and compared with the
+    manifest's digest.
+    """
+    problems: list[str] = []
+    checked = 0
+    try:
+        listed = [
+            (s["name"], fname, d) for s in manifest["shards"] for fname, d in s["files"].items()
+        ]
+    except (KeyError, TypeError, AttributeError):
+        raise DatasetError(
+            f"{Path(path) / MANIFEST} lists its shards wrongly; regenerate the dataset"
+        ) from None
+    for shard, fname, digest in listed:
+        p = Path(path) / shard / fname
+        checked += 1
+        if not p.is_file():
+            problems.append(f"missing shard file {p}")
+            continue
+        got = sha256_file(p)
+        if got != digest:
+            problems.append(
+                f"corrupt shard file {p}: sha256 {got[:16]}... does not match the "
+                f"manifest's {str(digest)[:16]}..."
+            )
+    return problems, checked
+
+
 def describe(path: Path) -> str:
     """Return a human summary of the dataset at `path` (its manifest)."""
+    try:
+        return _describe(Path(path))
+    except (KeyError, TypeError, ValueError):
+        raise DatasetError(
+            f"{Path(path) / MANIFEST} lacks fields this code reads; regenerate the dataset"
+        ) from None
+
+
+def _describe(path: Path) -> str:
     from predictor.data.presets import format_bytes
 
     m = load_manifest(Path(path))
@@ -320,22 +369,14 @@ class MapDataset:
 
     def verify(self) -> None:
         """Check every shard file's sha256 against the manifest; raise DatasetError naming it."""
-        for s in self.manifest["shards"]:
-            for fname, digest in s["files"].items():
-                p = self.path / s["name"] / fname
-                if not p.is_file():
-                    raise DatasetError(f"missing shard file {p}; {self._fix()}")
-                got = sha256_file(p)
-                if got != digest:
-                    raise DatasetError(
-                        f"corrupt shard file {p}: sha256 {got[:16]}... does not match the "
-                        f"manifest's {digest[:16]}...; {self._fix()}"
-                    )
+        problems, _ = shard_problems(self.path, self.manifest)
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise DatasetError(f"{problems[0]}{more}; {self._fix()}")
 
     def _fix(self) -> str:
         """Return the advice for regenerating this dataset's damaged shards."""
-        how = self.manifest.get("regenerate", "rerun the generator with the same arguments")
-        return f"regenerate it (resume rewrites only the damaged shards): {how}"
+        return regenerate_hint(self.manifest)
 
     def _shard(self, k: int) -> dict[str, np.ndarray]:
         """Return shard `k`'s fields as read-only memory maps (opened once, then cached)."""

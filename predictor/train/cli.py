@@ -2,9 +2,12 @@
 
 Order: ``cmtp`` (trajectory encoder) first, then ``reg`` / ``aem`` / ``taem`` / ``mpn`` (which
 use the frozen trajectory encoder; ``mpn --variant 4cnet`` also uses unet-reg), then
-``data predicted`` (D_PM from the MPN) and ``cn``. Weights go to
-``assets/weights/<name>_<preset>.safetensors``; run folders (checkpoints, loss curves) to
-``runs/out/train/<net>_<preset>/``.
+``data predicted`` (D_PM from the MPN) and ``cn``. Each run has its own folder,
+``runs/out/train/<name>_<preset>__<time>/`` (or ``--run-dir``): checkpoint, loss curves and
+``weights/``, which starts with copies of the networks it needs from ``--weights-dir``
+(default ``assets/weights``) and receives ``<name>_<preset>.safetensors`` + sidecar. Only
+``--promote`` copies the result into ``--weights-dir``; without it the weights there, the
+shipped ones included, stay byte-identical.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import platform
 import shutil
 import time
@@ -19,10 +23,13 @@ from pathlib import Path
 
 import torch
 
+from predictor.data.store import DatasetError
 from predictor.models import config_dict, get_preset, n_params
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig
-from predictor.weights import WEIGHTS_DIR, save_weights, sha256
+from predictor.weights import WEIGHTS_DIR, WeightsError, save_weights, sha256
+from testbed.config import ConfigError
+from testbed.runio import ensure_dir
 
 NETS = ("cmtp", "reg", "mpn", "cn", "aem", "taem", "obstacle")
 
@@ -67,9 +74,26 @@ def add_train_commands(sub: argparse._SubParsersAction) -> None:
         help="reg/mpn/aem/taem/obstacle: recalibrate the existing weights' obstacle threshold and "
         "held-out metrics on the validation split (no training)",
     )
-    p.add_argument("--run-dir", default=None)
-    p.add_argument("--resume", action="store_true", help="continue from the run's checkpoint")
-    p.add_argument("--weights-dir", default=str(WEIGHTS_DIR))
+    p.add_argument(
+        "--run-dir",
+        default=None,
+        help="run folder (default: a new runs/out/train/<name>_<preset>__<time>/)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from the run's checkpoint (default: the latest run of this network)",
+    )
+    p.add_argument(
+        "--weights-dir",
+        default=str(WEIGHTS_DIR),
+        help="networks this one needs are read from here; --promote writes the result here",
+    )
+    p.add_argument(
+        "--promote",
+        action="store_true",
+        help="copy the trained weights into --weights-dir (default: they stay in the run folder)",
+    )
     p.add_argument("--limit", type=int, default=None, help="use only the first N samples")
     p.set_defaults(func=run_train)
 
@@ -203,10 +227,6 @@ def _recalibrate(ns: argparse.Namespace, name: str, val: ArrayData, wdir: Path) 
     """Rewrite ``name``'s sidecar with a threshold and held-out metrics from ``val``."""
     from predictor.weights import read_sidecar, update_sidecar
 
-    if ns.net not in ("reg", "mpn", "aem", "taem", "obstacle"):
-        raise SystemExit(
-            f"--calibrate-only applies to reg, mpn, aem, taem and obstacle, not {ns.net}"
-        )
     stem = wdir / f"{name}_{ns.preset}"
     meta = read_sidecar(stem)
     if ns.net == "obstacle":
@@ -226,22 +246,24 @@ def _recalibrate(ns: argparse.Namespace, name: str, val: ArrayData, wdir: Path) 
     return 0
 
 
-def run_train(ns: argparse.Namespace) -> int:
-    """Train ``ns.net`` and write its weights; return the exit code."""
-    from predictor.data.store import MapDataset
-    from predictor.learned import load_traj_encoder
+TRAIN_ROOT = Path("runs/out/train")  # default parent of run folders
+# Networks (weights stems without the preset) a run reads besides its own: training inputs and
+# the predictors its calibration builds. They are copied into the run's weights folder.
+NEEDS = {
+    "traj_encoder": (),
+    "unet_reg": ("traj_encoder",),
+    "aem": ("traj_encoder",),
+    "taem": ("traj_encoder",),
+    "obstacle_head": ("traj_encoder", "unet_reg", "mpn"),
+    "mpn": ("traj_encoder", "unet_reg"),
+    "mpn_paper": ("traj_encoder",),
+    "cn": ("traj_encoder", "mpn"),
+}
 
-    preset = get_preset(ns.preset)
-    steps, batch, lr = DEFAULTS[ns.net]
-    cfg = TrainConfig(
-        steps=ns.steps or steps,
-        batch=ns.batch or batch,
-        lr=ns.lr or lr,
-        seed=ns.seed,
-        bf16=not ns.no_bf16,
-        max_minutes=ns.minutes,
-    )
-    name = {
+
+def weights_name(ns: argparse.Namespace) -> str:
+    """Return the weights stem (without the preset) that ``fourcnet train NET`` writes."""
+    return {
         "cmtp": "traj_encoder",
         "reg": "unet_reg",
         "cn": "cn",
@@ -250,15 +272,165 @@ def run_train(ns: argparse.Namespace) -> int:
         "obstacle": "obstacle_head",
         "mpn": "mpn" if ns.variant == "4cnet" else "mpn_paper",
     }[ns.net]
-    run_dir = Path(ns.run_dir or f"runs/out/train/{name}_{ns.preset}")
-    wdir = Path(ns.weights_dir)
+
+
+def run_folder(ns: argparse.Namespace, name: str) -> Path:
+    """Return the run folder: ``--run-dir``, the latest earlier run (``--resume``), or a new
+    ``runs/out/train/<name>_<preset>__<YYYYmmdd-HHMMSS>``; refuse to train over a checkpoint."""
+    prefix = f"{name}_{ns.preset}__"
+    if ns.run_dir is not None:
+        run_dir = Path(ns.run_dir)
+    elif ns.resume:
+        runs = sorted(p.parent for p in TRAIN_ROOT.glob(f"{prefix}*/checkpoint.pt"))
+        if not runs:
+            raise ConfigError(
+                f"--resume: no earlier run of {name}_{ns.preset} under {TRAIN_ROOT}; "
+                "give its --run-dir"
+            )
+        run_dir = runs[-1]
+    else:
+        run_dir = TRAIN_ROOT / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
+        k = 1
+        while run_dir.exists():  # two runs in one second
+            k += 1
+            run_dir = TRAIN_ROOT / f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}-{k}"
+    if (run_dir / "checkpoint.pt").is_file() and not (ns.resume or ns.calibrate_only):
+        raise ConfigError(
+            f"--run-dir {run_dir} holds a checkpoint of an earlier run; use --resume to "
+            "continue it, or another --run-dir"
+        )
+    return ensure_dir(run_dir, "--run-dir")
+
+
+def stage_weights(source: Path, dest: Path, name: str, preset: str, own: bool) -> Path:
+    """Return ``dest`` after copying the networks ``name`` needs (and, when ``own``, its own
+    weights, for --calibrate-only) from ``source``; files already in ``dest`` are kept."""
+    ensure_dir(dest, "--run-dir")
+    stems = (*NEEDS[name], name) if own else NEEDS[name]
+    for stem in stems:
+        for suffix in (".safetensors", ".json"):
+            src, dst = source / f"{stem}_{preset}{suffix}", dest / f"{stem}_{preset}{suffix}"
+            if src.is_file() and not dst.exists():
+                shutil.copy2(src, dst)
+    return dest
+
+
+def promote(wdir: Path, dest: Path, stem: str) -> list[Path]:
+    """Return the files copied from the run's weights folder ``wdir`` into ``dest`` (tensor
+    file, loss curve, then the sidecar, each through a temporary file and a rename)."""
+    dest = ensure_dir(dest, "--weights-dir")
+    copied = []
+    for suffix in (".safetensors", "_loss.png", ".json"):  # the sidecar (with the hash) last
+        src = wdir / f"{stem}{suffix}"
+        if not src.is_file():
+            continue
+        tmp = dest / f".{stem}{suffix}.tmp-{os.getpid()}"
+        try:
+            shutil.copy2(src, tmp)
+            os.replace(tmp, dest / src.name)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        copied.append(dest / src.name)
+    return copied
+
+
+def _check_flags(ns: argparse.Namespace) -> None:
+    """Raise ConfigError naming the first train flag that cannot work."""
+    for flag, v in (("--steps", ns.steps), ("--batch", ns.batch), ("--limit", ns.limit)):
+        if v is not None and v < 1:
+            raise ConfigError(f"{flag} = {v}; it must be at least 1")
+    if ns.cn_depth is not None and ns.cn_depth < 1:
+        raise ConfigError(f"--cn-depth = {ns.cn_depth}; it must be at least 1")
+    if ns.calibrate_only and ns.net not in ("reg", "mpn", "aem", "taem", "obstacle"):
+        raise ConfigError(
+            f"--calibrate-only applies to reg, mpn, aem, taem and obstacle, not {ns.net}"
+        )
+    if ns.channels:
+        try:
+            chans = [int(c) for c in ns.channels.split(",")]
+        except ValueError:
+            chans = []
+        if not chans or min(chans) < 1:
+            raise ConfigError(
+                f"--channels {ns.channels!r}: give positive integers, e.g. 32,32,64,64"
+            )
+
+
+def _check_inputs(ns: argparse.Namespace, name: str, source: Path) -> None:
+    """Raise DatasetError or WeightsError naming the missing dataset or network and the
+    command that makes it."""
+    from predictor.data.store import load_manifest
+
+    load_manifest(Path(ns.pm_data if ns.net == "cn" else ns.data))
+    makers = {"traj_encoder": "cmtp", "unet_reg": "reg", "mpn": "mpn"}
+    for stem in NEEDS[name]:
+        if name == "obstacle_head" and stem == "mpn":
+            continue  # optional: calibrates the head against the MPN's map when present
+        path = source / f"{stem}_{ns.preset}.safetensors"
+        if not path.is_file():
+            raise WeightsError(
+                f"training {name} needs {path}, which does not exist; train it first with "
+                f"`fourcnet train {makers[stem]} --weights-dir {source} --promote`"
+            )
+
+
+def run_train(ns: argparse.Namespace) -> int:
+    """Train ``ns.net`` into its run folder (``--promote``: also into --weights-dir); return
+    the exit code."""
+    _check_flags(ns)
+    steps, batch, lr = DEFAULTS[ns.net]
+    cfg = TrainConfig(
+        steps=steps if ns.steps is None else ns.steps,
+        batch=batch if ns.batch is None else ns.batch,
+        lr=lr if ns.lr is None else ns.lr,
+        seed=ns.seed,
+        bf16=not ns.no_bf16,
+        max_minutes=ns.minutes,
+    )
+    name = weights_name(ns)
+    stem = f"{name}_{ns.preset}"
+    source = Path(ns.weights_dir)
+    if ns.calibrate_only and not (source / f"{stem}.safetensors").is_file():
+        raise WeightsError(
+            f"--calibrate-only: {source / stem}.safetensors not found; train it first"
+        )
+    _check_inputs(ns, name, source)  # before any folder is made
+    run_dir = run_folder(ns, name)
+    wdir = stage_weights(source, run_dir / "weights", name, ns.preset, ns.calibrate_only)
+    try:
+        code = _train(ns, cfg, name, run_dir, wdir)
+    except WeightsError as exc:
+        raise WeightsError(
+            f"{exc} (the run's weights folder {wdir} starts with copies from --weights-dir "
+            f"{source})"
+        ) from None
+    if ns.promote:
+        files = promote(wdir, source, stem)
+        print(f"promoted {', '.join(p.name for p in files)} into {source}")
+    else:
+        print(
+            f"weights in {wdir / stem}.safetensors; {source} is unchanged (rerun with "
+            "--promote to install them there)"
+        )
+    return code
+
+
+def _train(ns: argparse.Namespace, cfg: TrainConfig, name: str, run_dir: Path, wdir: Path) -> int:
+    """Train (or, with --calibrate-only, recalibrate) ``name`` into ``wdir``; return 0."""
+    from predictor.data.store import MapDataset
+    from predictor.learned import load_traj_encoder
+
+    preset = get_preset(ns.preset)
     torch.manual_seed(ns.seed)
     src = ns.pm_data if ns.net == "cn" else ns.data
     train_ds = MapDataset(src, "train")
+    if len(train_ds) == 0:
+        raise DatasetError(f"{src} has no training samples; regenerate it with more maps")
     data = ArrayData.from_dataset(train_ds, ns.limit)
     val_ds = MapDataset(src, "val")
     if len(val_ds) == 0:
-        raise SystemExit(
+        raise DatasetError(
             f"{src} has no validation maps (the held-out maps are split alternately into "
             "test and val: regenerate it with at least 2 held-out maps)"
         )
@@ -315,7 +487,7 @@ def run_train(ns: argparse.Namespace) -> int:
                 preset.mpn, prior=ns.variant == "4cnet", residual=ns.variant == "4cnet"
             )
             if ns.channels:
-                chans = tuple(int(c) for c in ns.channels.split(","))
+                chans = tuple(int(c) for c in ns.channels.split(","))  # checked in _check_flags
                 attn = tuple(i for i in mcfg.attn_levels if i < len(chans) - 1) or (len(chans) - 1,)
                 mcfg = dataclasses.replace(mcfg, channels=chans, attn_levels=attn)
             if ns.cond:

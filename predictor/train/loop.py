@@ -21,11 +21,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from testbed.config import check_range
+from testbed.config import RunFailed, UserError, check_range
 
 
-class TrainingDiverged(RuntimeError):
+class TrainingDiverged(RunFailed, RuntimeError):
     """A loss became NaN or infinite; training stops rather than writing broken weights."""
+
+
+class CheckpointError(UserError, RuntimeError):
+    """A run folder's checkpoint cannot be resumed (unreadable, or another network's)."""
 
 
 @dataclass(frozen=True)
@@ -124,13 +128,13 @@ class Trainer:
         try:
             st = torch.load(self.ckpt_path, map_location="cpu", weights_only=False)
         except Exception as exc:
-            raise RuntimeError(
+            raise CheckpointError(
                 f"{self.ckpt_path} cannot be read ({exc}); delete it to start over"
             ) from None
-        if st.get("name") != self.name:
-            raise RuntimeError(
-                f"{self.ckpt_path} belongs to {st.get('name')!r}, not "
-                f"{self.name!r}; use another --run-dir"
+        owner = st.get("name") if isinstance(st, dict) else None
+        if owner != self.name:
+            raise CheckpointError(
+                f"{self.ckpt_path} belongs to {owner!r}, not {self.name!r}; use another --run-dir"
             )
         for k, m in self.modules.items():
             m.load_state_dict(st["modules"][k])

@@ -21,16 +21,16 @@ stamp() { date -u +%H:%M:%S; }
 
 # 1. Shipped weights: obstacle thresholds calibrated on the validation maps.
 if [ ! -f "$OUT/recalibrated" ]; then
-  for net in reg aem taem; do $FC train $net --calibrate-only; done
-  $FC train mpn --calibrate-only
-  $FC train mpn --variant paper --calibrate-only
+  for net in reg aem taem; do $FC train $net --calibrate-only --promote; done
+  $FC train mpn --calibrate-only --promote
+  $FC train mpn --variant paper --calibrate-only --promote
   touch "$OUT/recalibrated"
 fi
 
 # 2. The obstacle head of the shipped 4cnet (BCE + Dice, from unet-reg's weights).
 if [ ! -f $W/obstacle_head_small.json ]; then
   echo "$(stamp) obstacle head"
-  $FC train obstacle --minutes "${HEAD_MINUTES:-15}" --steps 100000
+  $FC train obstacle --minutes "${HEAD_MINUTES:-15}" --steps 100000 --promote
 fi
 
 # 3. Table I on the test maps (4cnet-nohead = 4cnet without the head, for its effect).
@@ -55,7 +55,7 @@ mpn_run() {  # variant (4cnet | paper), name, extra train args...
     cp $W/traj_encoder_small.* $deps "$dir/weights/"
     if [ ! -f "$dir/weights/${stem}_small.json" ]; then
       $FC train mpn --variant "$variant" --minutes "$MINUTES" --steps 100000 \
-        --weights-dir "$dir/weights" --run-dir "$dir/train" "$@"
+        --weights-dir "$dir/weights" --run-dir "$dir/train" --resume --promote "$@"
     fi
     $FC eval --methods "$methods" --reference "${methods%%,*}" --weights-dir "$dir/weights" \
       --data data/small --split test --csp 1.0 --limit 300 --out "$dir/eval" --no-progress
@@ -80,7 +80,7 @@ for depth in 2 4 6; do
     mkdir -p "$dir/weights"
     cp $W/mpn_small.* $W/traj_encoder_small.* "$dir/weights/"
     $FC train cn --cn-depth "$depth" --minutes "$CN_MINUTES" --steps 100000 --weights-dir "$dir/weights" \
-      --run-dir "$dir/train"
+      --run-dir "$dir/train" --resume --promote
   fi
 done
 

@@ -200,7 +200,7 @@ def test_registry_names_and_db_file(
     assert registry.make("inpaint-ns").name == "inpaint-ns"
     path = tmp_path / "db_small.npz"
     monkeypatch.setattr(registry, "DEFAULT_DATABASE", path)
-    with pytest.raises(FileNotFoundError, match="db_small.npz.*DatabasePredictor.build"):
+    with pytest.raises(FileNotFoundError, match="db_small.npz.*fourcnet build-db"):
         registry.make("db")
     DatabasePredictor.build(database_maps[:20], path)
     db = registry.make("db")

@@ -71,6 +71,7 @@ def test_eval_writes_table_csv_stats_and_figure(data, tmp_path, capsys):
 def test_train_cmtp_then_reg_writes_loadable_weights_and_resumes(data, tmp_path):
     w = tmp_path / "weights"
     common = ["--data", str(data), "--weights-dir", str(w), "--batch", "4", "--no-bf16"]
+    common.append("--promote")  # the results go into w (without it they stay in the run folder)
     assert main(["train", "cmtp", "--steps", "2", "--run-dir", str(tmp_path / "c"), *common]) == 0
     side = json.loads((w / "traj_encoder_small.json").read_text())
     assert side["steps"] == 2 and "traj_to_map_top1" in side["held_out"]
@@ -104,6 +105,7 @@ def test_nan_loss_stops_training(tmp_path):
 def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_path):
     w = tmp_path / "weights"
     common = ["--data", str(data), "--weights-dir", str(w), "--batch", "4", "--no-bf16"]
+    common.append("--promote")  # the results go into w (without it they stay in the run folder)
     for net in ("cmtp", "reg"):
         assert main(["train", net, "--steps", "1", "--run-dir", str(tmp_path / net), *common]) == 0
     args = ["train", "mpn", "--steps", "1", "--channels", "16,16,32", "--cond", "concat"]
@@ -111,7 +113,8 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     side = json.loads((w / "mpn_small.json").read_text())
     assert side["config"]["channels"] == [16, 16, 32] and side["config"]["cond"] == "concat"
     assert side["config"]["attn_levels"] == [1]  # the middle level of three
-    assert main(["train", "mpn", "--calibrate-only", *common]) == 0
+    cal = ["--calibrate-only", "--run-dir", str(tmp_path / "cal")]
+    assert main(["train", "mpn", *cal, *common]) == 0
     again = json.loads((w / "mpn_small.json").read_text())
     assert again["calibration"]["split"] == "val" and again["sha256"] == side["sha256"]
     assert 0.4 <= again["threshold"] <= 0.9 and "mse_unobserved" in again["held_out"]

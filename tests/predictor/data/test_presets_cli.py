@@ -40,7 +40,7 @@ def test_cli_generate_and_info(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert main(["data", "info", str(out)]) == 0
     text = capsys.readouterr().out
     assert "small: 64 x 64 cells" in text and "8 (train" in text
-    assert main(["data", "info", str(tmp_path / "nothing")]) == 1
+    assert main(["data", "info", str(tmp_path / "nothing")]) == 2  # a user error (issue 13)
     p = argparse.ArgumentParser()
     add_data_commands(p.add_subparsers(dest="command"))
     ns = p.parse_args(["data", "generate", "--out", "x", "--no-resume"])
