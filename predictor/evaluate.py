@@ -17,10 +17,10 @@ from typing import Any
 
 import cv2
 import numpy as np
-from scipy import stats
 
 from predictor import metrics
 from predictor.base import Predictor
+from testbed import stats as paired
 
 METRICS = ("mse", "oiou", "fsim", "vts")
 LOWER_IS_BETTER = {"mse"}
@@ -121,23 +121,13 @@ def significance(res: EvalResult, reference: str | None) -> dict[str, Any]:
     for cond in conds:
         for metric_key in sorted(res.values[(methods[0], cond)]):
             cols = np.stack([res.values[(m, cond)][metric_key] for m in methods])
-            ok = np.isfinite(cols).all(axis=0)
-            if len(methods) >= 3 and ok.sum() >= 5:
-                with np.errstate(all="ignore"):
-                    p = stats.friedmanchisquare(*cols[:, ok]).pvalue
-                out["friedman"][f"{cond} | {metric_key}"] = float(p)
-            if reference in methods:
-                others = [m for m in methods if m != reference]
-                r = cols[methods.index(reference)]
-                for m in others:
-                    o = cols[methods.index(m)]
-                    good = np.isfinite(r) & np.isfinite(o)
-                    if good.sum() < 5 or np.allclose(r[good], o[good]):
-                        continue
-                    p = stats.wilcoxon(r[good], o[good]).pvalue
-                    out["wilcoxon"][f"{cond} | {metric_key} | {reference} vs {m}"] = float(
-                        min(1.0, p * len(others))
-                    )
+            fr = paired.friedman(cols)
+            if fr is not None:
+                out["friedman"][f"{cond} | {metric_key}"] = fr[0]
+            if reference is None:
+                continue
+            for m, (p, _) in paired.wilcoxon_vs(cols, methods, reference).items():
+                out["wilcoxon"][f"{cond} | {metric_key} | {reference} vs {m}"] = p
     return out
 
 

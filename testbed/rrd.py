@@ -65,3 +65,61 @@ def read_scalar_timeseries(
 def read_scalar_series(path: Path, entity: str, timeline: str = "tick") -> np.ndarray:
     """Return the values of a Scalars entity (e.g. ``team/coverage``) in ``timeline`` order."""
     return read_scalar_timeseries(path, entity, timeline)[1]
+
+
+def read_image_series(
+    path: Path, entity: str, timeline: str = "tick"
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Return ``(times, images)`` of an Image or PNG EncodedImage entity, in ``timeline`` order.
+
+    images: uint8 ``[H, W]`` (``[H, W, C]`` for colour) as logged, so maps are north-up. A
+    recording logs a map only when it changed; the image shown at time t is the last one at
+    or before t (`latest_at`).
+    """
+    import cv2
+
+    target = "/" + entity.strip("/")
+    times: list[int | float] = []
+    images: list[np.ndarray] = []
+    for chunk in _chunks(path):
+        if chunk.entity_path != target or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if timeline not in names:
+            continue
+        tcol = batch.column(timeline)
+        t = np.asarray(tcol.cast("int64").to_numpy(zero_copy_only=False))
+        scale = 1e-9 if str(tcol.type).startswith("duration") else 1
+        if "EncodedImage:blob" in names:
+            blobs = batch.column("EncodedImage:blob").to_pylist()
+            for k, blob in enumerate(blobs):
+                if not blob:
+                    continue
+                buf = np.frombuffer(bytes(blob[0]), dtype=np.uint8)
+                img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+                if img is None:
+                    raise ValueError(f"{path}: {entity} holds an image OpenCV cannot decode")
+                times.append(t[k] * scale)
+                images.append(img)
+        elif "Image:buffer" in names:
+            bufs = batch.column("Image:buffer").to_pylist()
+            fmts = batch.column("Image:format").to_pylist()
+            for k, (buf, fmt) in enumerate(zip(bufs, fmts, strict=True)):
+                if not buf or not fmt:
+                    continue
+                h, w = int(fmt[0]["height"]), int(fmt[0]["width"])
+                flat = np.asarray(buf[0], dtype=np.uint8)
+                channels = len(flat) // (h * w)
+                times.append(t[k] * scale)
+                images.append(flat.reshape((h, w) if channels == 1 else (h, w, channels)))
+    if not images:
+        raise KeyError(f"no images {entity!r} on timeline {timeline!r} in {path}")
+    order = np.argsort(np.asarray(times), kind="stable")
+    return np.asarray(times)[order], [images[i] for i in order]
+
+
+def latest_at(times: np.ndarray, items: list, t: float):
+    """Return the item of ``items`` logged last at or before time ``t`` (None before the first)."""
+    k = int(np.searchsorted(np.asarray(times), t, side="right")) - 1
+    return None if k < 0 else items[k]
