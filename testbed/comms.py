@@ -69,6 +69,9 @@ class Comms:
         self.images = [np.zeros(grid.shape, dtype=np.float32) for _ in range(n)]
         self.exchanges = np.zeros(n, dtype=np.int64)  # exchanges each robot received
         self.points_received = np.zeros(n, dtype=np.int64)
+        # (sender, receiver, surviving points [k, 2] m) of the latest round, for a transport
+        # that forwards exactly what the radio let through (testbed.bridge).
+        self.last_round: list[tuple[int, int, np.ndarray]] = []
         self._next = 0.0
 
     def record(self, i: int, xy: np.ndarray) -> None:
@@ -92,6 +95,7 @@ class Comms:
         pos = np.asarray(positions)[:, :2]
         act = np.ones(self.n, bool) if active is None else np.asarray(active, bool)
         sent = 0
+        self.last_round = []
         for r in range(self.n):
             if not act[r]:
                 continue
@@ -106,6 +110,7 @@ class Comms:
                     continue
                 kept = thin(np.array(new), self.cfg.csp, self.rngs[r])
                 rasterize_points(kept, self.grid, self.images[r])
+                self.last_round.append((s, r, kept))
                 self.points_received[r] += len(kept)
                 got = True
                 sent += 1
