@@ -88,6 +88,15 @@ class PlannerConfig:
     (one per bucket of this size along the frontier; the paper utility uses one goal per
     cluster); > 0 and <= 20."""
 
+    deep_goals: bool = True
+    """Visibility utility: also score goals inside unobserved space that the belief says are
+    reachable (16 directions x path energies of 1 .. `deep_rings` sensing ranges), so a robot
+    with a good
+    map can plan a sweep through open unknown ground rather than only to frontiers."""
+
+    deep_rings: int = 3
+    """Rings of deep goals at path energies of 1 .. this many sensing ranges; 1 to 20."""
+
     info_radius: float = 1.0
     """Eq. 16 radius ``d_r`` in metres of the disc around a frontier goal; > 0 and <= 10."""
 
@@ -177,6 +186,7 @@ class PlannerConfig:
         _check_range("teammate_radius", self.teammate_radius, 0.0, 20.0, low_open=True)
         _check_range("rate_offset", self.rate_offset, 0.0, 100.0)
         _check_range("goal_spacing", self.goal_spacing, 0.0, 20.0, low_open=True)
+        _check_int("deep_rings", self.deep_rings, 1, 20)
         _check_range("info_radius", self.info_radius, 0.0, 10.0, low_open=True)
         _check_int("min_frontier_size", self.min_frontier_size, 1, 10000)
         _check_int("max_candidates", self.max_candidates, 1, 1000)

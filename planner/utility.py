@@ -331,8 +331,11 @@ def evaluate_frontiers(
     density = None if sweeping else belief.info_density()
     if sweeping and sweep is None:
         sweep = sweep_gain(belief, config)
+    chosen = options[: config.max_candidates]
+    if sweeping and config.deep_goals:
+        chosen += [(0.0, 0, g, 0) for g in deep_goals(belief, field, allowed, config)]
     candidates = []
-    for _, _, goal, size in options[: config.max_candidates]:
+    for _, _, goal, size in chosen:
         candidate = evaluate_goal(
             belief, field, goal, config, size, density, sweep=sweep, energy_left=energy_left
         )
@@ -342,6 +345,42 @@ def evaluate_frontiers(
             candidates.append(candidate)
     candidates.sort(key=lambda c: -c.utility)
     return candidates
+
+
+def deep_goals(
+    belief: Belief, field: CostField, allowed: np.ndarray, config: PlannerConfig
+) -> list[tuple[int, int]]:
+    """Return goals in unobserved space the belief says are reachable: one per sector x ring.
+
+    Around the robot, 16 sectors times rings at path energies of 1 .. `deep_rings` sensing
+    ranges:
+    in each, the allowed unobserved cell whose path energy is nearest the ring's. A robot
+    whose belief is right (a good prediction) can so plan a sweep through open unknown
+    ground; a wrong belief sends it into walls it has not seen.
+    """
+    cost = field.cost
+    cand = allowed & ~np.asarray(belief.observed, dtype=bool) & ~field.blocked
+    rings = config.sensing_radius * np.arange(1, config.deep_rings + 1)
+    cand &= cost <= rings[-1] * 1.25
+    rr, cc = np.nonzero(cand)
+    if rr.size == 0:
+        return []
+    sectors = 16
+    ang = np.arctan2(rr - field.start[0], cc - field.start[1])
+    sector = ((ang + np.pi) / (2 * np.pi) * sectors).astype(np.int64) % sectors
+    c = cost[rr, cc]
+    goals = set()
+    for ring in rings:
+        gap = np.abs(c - ring)
+        ok = gap <= 0.25 * ring
+        if not ok.any():
+            continue
+        idx = np.flatnonzero(ok)
+        # Per sector, the cell nearest the ring (lexsort: sector, then gap).
+        order = idx[np.lexsort((gap[idx], sector[idx]))]
+        first = np.unique(sector[order], return_index=True)[1]
+        goals.update((int(rr[k]), int(cc[k])) for k in order[first])
+    return sorted(goals)
 
 
 def spread_goals(

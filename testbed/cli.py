@@ -8,16 +8,18 @@ override the file.
 from __future__ import annotations
 
 import argparse
+import difflib
 import sys
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
-from testbed.config import ConfigError, add_flags, collect_flags, from_dict, merge
+from testbed.config import ConfigError, RunFailed, UserError, add_flags, collect_flags, merge
 
 
 def _trial_config(ns: argparse.Namespace) -> Any:
     from testbed.trial import TrialConfig
+    from testbed.worlds import trial_config
 
     data: dict[str, Any] = {}
     if ns.config is not None:
@@ -26,24 +28,31 @@ def _trial_config(ns: argparse.Namespace) -> Any:
             raise ConfigError(f"--config {path}: no such file")
         try:
             data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise ConfigError(f"--config {path}: not valid TOML ({exc})") from None
+        except OSError as exc:
+            raise ConfigError(f"--config {path}: cannot read it ({exc.strerror})") from None
         data.pop("trials", None)
     data = merge(data, collect_flags(ns, TrialConfig))
-    return from_dict(TrialConfig, data)
+    return trial_config(data)
 
 
 def _cmd_run(ns: argparse.Namespace) -> int:
+    from testbed.runio import check_run_folder, ensure_dir
     from testbed.trial import Trial
 
     cfg = _trial_config(ns)
+    # Refuse before building the world: a complete run is kept unless --overwrite, and a run
+    # another process is writing is left to it.
+    ensure_dir(Path(ns.out), "--out")
+    check_run_folder(Path(ns.out) / cfg.study / cfg.trial_id, overwrite=ns.overwrite)
     trial = Trial(cfg, out_root=Path(ns.out), viewer=ns.viewer)
     print(
         f"trial {cfg.trial_id}: {cfg.robots} robots, {cfg.terrain.size[0]:g} x "
         f"{cfg.terrain.size[1]:g} m, predictor {cfg.predictor}, budget {cfg.budget} "
         f"({trial.budget:.1f} per robot), seed {cfg.seed}"
     )
-    summary = trial.run(progress=not ns.no_progress)
+    summary = trial.run(progress=not ns.no_progress, overwrite=ns.overwrite)
     print(
         f"team coverage {summary['team_coverage']:.1f}% in {summary['sim_time']:.1f} s simulated"
         f" ({summary['wall_time']:.1f} s wall, {summary['real_time_factor']:.1f}x real time), "
@@ -70,11 +79,36 @@ def _cmd_view(ns: argparse.Namespace) -> int:
     return view(Path(ns.target), web=ns.web, port=ns.port)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser (its subcommands inherit the class) whose errors are one line: the
+    problem, the closest flag for a misspelt one, and where the help is; exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print ``<prog>: error: <message>`` on one line and exit with code 2."""
+        hint = ""
+        if message.startswith("unrecognized arguments: "):
+            given = message.split(": ", 1)[1].split()[0].split("=")[0]
+            close = difflib.get_close_matches(given, sorted(_option_strings(self)), 1, 0.75)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+        self.exit(2, f"{self.prog}: error: {message}{hint}; see `{self.prog} --help`\n")
+
+
+def _option_strings(parser: argparse.ArgumentParser) -> set[str]:
+    """Return every --flag of ``parser`` and of its subcommands."""
+    out: set[str] = set()
+    for action in parser._actions:
+        out.update(o for o in action.option_strings if o.startswith("--"))
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in set(action.choices.values()):
+                out |= _option_strings(sub)
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of the ``fourcnet`` command."""
     from testbed.trial import TrialConfig
 
-    p = argparse.ArgumentParser(prog="fourcnet", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="fourcnet", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser(
         "run",
@@ -85,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="runs/out", help="root of run folders")
     run.add_argument("--viewer", action="store_true", help="stream live to a rerun viewer")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a complete run of the same trial id (the old folder stays until the "
+        "new run finishes)",
+    )
     add_flags(run, TrialConfig)
     run.set_defaults(func=_cmd_run)
     view = sub.add_parser("view", help="open a run's recording in the rerun viewer")
@@ -101,6 +141,12 @@ def build_parser() -> argparse.ArgumentParser:
     from predictor.eval_cli import add_eval_command
 
     add_eval_command(sub)
+    from testbed.study import add_study_command
+
+    add_study_command(sub)
+    from testbed.bridge.cli import add_bridge_commands
+
+    add_bridge_commands(sub)
     return p
 
 
@@ -110,8 +156,26 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(ns.func(ns))
     except ConfigError as exc:
-        print(f"fourcnet: config error: {exc}", file=sys.stderr)
+        _say("config error", exc)
         return 2
+    except UserError as exc:  # weights, datasets, the DB, run and output folders
+        _say("error", exc)
+        return 2
+    except RunFailed as exc:  # a valid run that could not finish (physics divergence, NaN loss)
+        _say("run failed", exc)
+        return 1
+    except PermissionError as exc:  # an output path no error above anticipated
+        _say("error", f"{exc.filename}: {exc.strerror}; pick a writable path")
+        return 2
+    except KeyboardInterrupt:
+        _say("interrupted", "stopped by the user; complete runs and datasets are kept")
+        return 130
+
+
+def _say(kind: str, exc: BaseException | str) -> None:
+    """Print ``fourcnet: <kind>: <message>`` on one line to stderr."""
+    msg = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    print(f"fourcnet: {kind}: {msg}", file=sys.stderr)
 
 
 if __name__ == "__main__":

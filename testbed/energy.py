@@ -38,6 +38,7 @@ class EnergyMeter:
         self.used = 0.0
         self.distance = 0.0
         self.climbed = 0.0
+        self.retired = False  # stopped early so braking stays within the budget
         self._last = np.asarray(start_xyz, dtype=np.float64)[:3].copy()
 
     def update(self, xyz: np.ndarray) -> float:
@@ -57,7 +58,11 @@ class EnergyMeter:
         """Return the remaining budget (never below 0)."""
         return max(0.0, self.budget - self.used)
 
+    def retire(self) -> None:
+        """Mark the budget as spent now: the robot stops while it can still brake within it."""
+        self.retired = True
+
     @property
     def exhausted(self) -> bool:
-        """Return True once the budget is spent; the robot must stop."""
-        return self.used >= self.budget
+        """Return True once the budget is spent (or retired); the robot must stop."""
+        return self.retired or self.used >= self.budget

@@ -14,7 +14,8 @@ Entity layout (world frame metres, DESIGN.md's map contract):
   arrow, LiDAR hits, planned path, frontier goal, driven trajectory.
 - ``robots/<name>/{observed,predicted,confidence,trajectories}``: 2-D map images in cell
   coordinates, flipped so north is up; ``robots/<name>/{energy_used,energy_left,distance}``.
-- ``team/coverage`` (percent) and ``events`` (text log).
+- ``team/{coverage,sweep_limit,efficiency,overlap}`` (percent), ``team/energy_used`` (Eq. 1
+  units) and ``events`` (text log).
 
 Timelines: ``tick`` (control ticks, sequence) and ``sim_time`` (simulated seconds, duration).
 """
@@ -168,7 +169,11 @@ def default_blueprint(robot_names: list[str]) -> rrb.Blueprint:
         origin="/",
         contents=[f"+ /robots/{n}/distance" for n in robot_names],
     )
-    coverage = rrb.TimeSeriesView(name="coverage (%)", origin="/team")
+    coverage = rrb.TimeSeriesView(
+        name="coverage (%)",
+        origin="/team",
+        contents=[f"+ /team/{k}" for k in ("coverage", "sweep_limit", "efficiency", "overlap")],
+    )
     maps = rrb.Grid(
         *[
             rrb.Spatial2DView(name=f"{n} {k}", origin=f"/robots/{n}/{k}")
@@ -556,9 +561,15 @@ class TrialRecorder:
         for kind, value in zip(SCALAR_KINDS, (energy_used, energy_left, distance), strict=True):
             self._log(f"robots/{name}/{kind}", rr.Scalars(float(value)))
 
-    def log_team(self, *, coverage: float) -> None:
-        """Log the team's explored area ``coverage`` in percent of the map."""
+    def log_team(self, *, coverage: float, **extra: float) -> None:
+        """Log the team's explored area ``coverage`` (% of the map) and named team scalars.
+
+        `extra` are logged as ``team/<name>`` (the trial logs sweep_limit and efficiency in %,
+        overlap in % of the map, energy_used in Eq. 1 units).
+        """
         self._log("team/coverage", rr.Scalars(float(coverage)))
+        for name, value in extra.items():
+            self._log(f"team/{name}", rr.Scalars(float(value)))
 
     def log_event(self, text: str, level: str = "INFO") -> None:
         """Log a text event at ``events`` (level: TRACE, DEBUG, INFO, WARN, ERROR, CRITICAL)."""

@@ -112,6 +112,11 @@ class TeamSim:
         self.comms = Comms(cfg.comms, terrain.grid, n, comms_rngs)
         self.commands = np.zeros((n, 2))
         self.contacts = np.zeros((n, 2), dtype=np.int64)  # ticks in contact: obstacle, robot
+        # Where the energy goes: the last tick's Eq. 1 energy and distance per robot, and the
+        # energy spent while the scan revealed less than a fresh swath (see _integrate).
+        self._step_energy = np.zeros(n)
+        self._step_distance = np.zeros(n)
+        self.energy_seen_ground = np.zeros(n)
         self.tick_count = 0
         self.timers = Timers()
         threads = cfg.sensing_threads or (1 if len(starts) <= 3 else 2)
@@ -142,8 +147,19 @@ class TeamSim:
             pending.result()
 
     def _integrate(self) -> None:
+        """Integrate every robot's latest scan and book the tick's energy as seen-ground waste.
+
+        A tick that moved a robot ``d`` metres could reveal at most a fresh swath of
+        ``2 s d`` (s = sensing range); the share of its energy not matched by newly observed
+        area is counted in `energy_seen_ground` (energy spent re-seeing known ground).
+        """
+        swath = 2.0 * self.cfg.lidar_range / self.terrain.grid.resolution**2
         for i in range(self.n):
-            self._maps[i].integrate(self.scans[i], self.sense_rngs[i])
+            new = self._maps[i].integrate(self.scans[i], self.sense_rngs[i])
+            expected = swath * self._step_distance[i]
+            if self._step_energy[i] > 0 and expected > 0:
+                fresh = min(1.0, new / expected)
+                self.energy_seen_ground[i] += self._step_energy[i] * (1.0 - fresh)
 
     @property
     def n(self) -> int:
@@ -166,6 +182,13 @@ class TeamSim:
     def tick(self, commands: np.ndarray) -> None:
         """Apply ``[n, 2]`` (v m/s, omega rad/s) commands for one control period and sense."""
         commands = np.asarray(commands, dtype=np.float64).reshape(self.n, 2)
+        dt = 1.0 / self.cfg.control_rate
+        for i in range(self.n):
+            e = self.energy[i]
+            # A robot whose budget would run out during this tick stops now: it still coasts
+            # to a halt in the next tick, and that braking stays within the budget.
+            if not e.exhausted and e.left <= e.cfg.w * abs(commands[i, 0]) * dt:
+                e.retire()
         active = self.active()
         for i in range(self.n):
             v, w = commands[i] if active[i] else (0.0, 0.0)
@@ -176,9 +199,11 @@ class TeamSim:
         t1 = time.perf_counter()
         self.timers.add("physics", t1 - t0)
         poses = self.poses()
-        for i in range(self.n):
-            self.energy[i].update(poses[i, :3])
         self._sync()  # last tick's map update ran beside this tick's physics
+        for i in range(self.n):
+            before = self.energy[i].distance
+            self._step_energy[i] = self.energy[i].update(poses[i, :3])
+            self._step_distance[i] = self.energy[i].distance - before
         if self._pool is not None:
             self.scans = list(self._pool.map(self._scan, range(self.n)))
         else:

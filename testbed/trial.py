@@ -6,6 +6,7 @@ and its budget; the loop below only hands each robot its own data. Logging obser
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +20,7 @@ from planner.utility import Belief
 from predictor import metrics, registry
 from testbed.config import ConfigError, check_choice, check_range, to_dict
 from testbed.lidar import HIT_OBSTACLE, HIT_ROBOT
-from testbed.runio import MetricsLog, write_json_atomic
+from testbed.runio import SUMMARY, MetricsLog, StagedRun, write_json_atomic
 from testbed.sim import SimConfig, TeamSim
 from testbed.starts import LAYOUTS, start_poses
 from testbed.terrain import TerrainConfig, generate_terrain
@@ -33,6 +34,9 @@ class TrialConfig:
 
     study: str = "default"
     """Study name: the run folder is runs/out/<study>/<trial-id>/."""
+    world: str = "sparse"
+    """World preset name (a TOML file in runs/worlds/, merged beneath the other fields by
+    `testbed.worlds.trial_config`); recorded in the trial id."""
     seed: int = 0
     """Trial seed: terrain, starts, sensing noise and radio dropout all derive from it."""
     robots: int = 3
@@ -74,6 +78,9 @@ class TrialConfig:
         check_range(n, "log_period", self.log_period, 0.05, 600.0)
         if not self.study or "/" in self.study or self.study.startswith("."):
             raise ConfigError(f"{n}.study = {self.study!r}; use a plain folder name")
+        from testbed.worlds import world_names
+
+        check_choice(n, "world", self.world, world_names())
         if self.predictor not in registry.names():
             raise ConfigError(
                 f"{n}.predictor = {self.predictor!r}; choose one of {', '.join(registry.names())}"
@@ -81,8 +88,12 @@ class TrialConfig:
 
     @property
     def trial_id(self) -> str:
-        """Return the run folder name: method, team, layout, budget and seed."""
-        return f"{self.predictor}__r{self.robots}__{self.layout}__{self.budget}__s{self.seed}"
+        """Return the run folder name: method, world and size, team, layout, budget and seed."""
+        size = "x".join(f"{v:g}" for v in self.terrain.size)
+        return (
+            f"{self.predictor}__{self.world}-{size}__r{self.robots}__{self.layout}__"
+            f"{self.budget}__s{self.seed}"
+        )
 
 
 def budget_for(cfg: TrialConfig) -> float:
@@ -98,6 +109,24 @@ def budget_for(cfg: TrialConfig) -> float:
     area = cfg.terrain.size[0] * cfg.terrain.size[1]
     f = BUDGETS[cfg.budget]
     return cfg.sim.energy.w * f * area / (2.0 * cfg.sim.lidar_range * cfg.robots)
+
+
+def sweep_limit(cfg: TrialConfig, initial_coverage: float, budgets: list[float]) -> float:
+    """Return the most team coverage (%) the budgets could buy: the sweep limit.
+
+    A robot sweeping fresh ground sees a swath 2 s wide (s = sensing range), so coverage
+    cannot exceed the initial view plus 2 s times the team's affordable path length over the
+    area (budget / w metres per robot, climbing free), capped at 100 %.
+    """
+    area = cfg.terrain.size[0] * cfg.terrain.size[1]
+    path = sum(budgets) / cfg.sim.energy.w
+    return min(100.0, initial_coverage + 100.0 * 2.0 * cfg.sim.lidar_range * path / area)
+
+
+def overlap_share(observed: list[np.ndarray]) -> float:
+    """Return the share (%) of the world's cells observed by more than one robot."""
+    count = np.sum(np.stack([np.asarray(o, dtype=np.int32) for o in observed]), axis=0)
+    return float(100.0 * (count > 1).mean())
 
 
 def _obstacle_points(frame) -> np.ndarray:
@@ -122,12 +151,18 @@ class Trial:
         self.starts = start_poses(self.terrain.grid, cfg.robots, cfg.layout, start_rng)
         self.budget = budget_for(cfg)
         self.sim = TeamSim(self.terrain, self.starts, cfg.sim, [self.budget] * cfg.robots, cfg.seed)
-        self.policies = [ExplorationPolicy(cfg.planner) for _ in range(cfg.robots)]
+        planner_cfg = cfg.planner
+        if planner_cfg.sensor_range is None:
+            planner_cfg = dataclasses.replace(planner_cfg, sensor_range=cfg.sim.lidar_range)
+        self.planner_config = planner_cfg
+        self.policies = [ExplorationPolicy(planner_cfg) for _ in range(cfg.robots)]
         self.predictor = registry.make(
             cfg.predictor, self.terrain.grid, resolution=self.terrain.grid.resolution, seed=cfg.seed
         )
         self.last_prediction: list[Any] = [None] * cfg.robots
         self.plan_calls = 0
+        self.initial_coverage = 100.0 * self.sim.team_coverage()
+        self.sweep_limit = sweep_limit(cfg, self.initial_coverage, [self.budget] * cfg.robots)
 
     def _plan(self) -> None:
         """Run one planning cycle for every active robot: predict (batched), then choose."""
@@ -155,6 +190,7 @@ class Trial:
                 obstacle_prob=oprob,
                 threshold=pred.threshold,
                 z_max=g.z_max,
+                trajectories=traj[k],
             )
             # Log the confidence the planner used: uniform (0) on predicted cells without a CN.
             self.last_prediction[i] = (pred.image[k], 1.0 - belief.uncertainty())
@@ -167,20 +203,34 @@ class Trial:
         sim = self.sim
         return all(sim.energy[i].exhausted or self.policies[i].done for i in range(sim.n))
 
-    def run(self, progress: bool = False) -> dict[str, Any]:
-        """Run to completion; return the summary (also written to summary.json, last)."""
+    def run(self, progress: bool = False, overwrite: bool = False) -> dict[str, Any]:
+        """Run to completion; return the summary (also written to summary.json, last).
+
+        Every file goes into a staging folder that becomes ``run_dir`` only once the trial is
+        complete (`testbed.runio.StagedRun`), so an earlier run there survives a failed or
+        killed rerun. Raises OutputError before simulating when ``run_dir`` holds a complete
+        run and ``overwrite`` is False, or when another process is writing it.
+        """
+        staged = StagedRun(self.run_dir, overwrite)
+        with staged as stage:
+            summary = self._run_into(stage, progress)
+            write_json_atomic(stage / SUMMARY, summary)
+            staged.commit()
+        return summary
+
+    def _run_into(self, folder: Path, progress: bool) -> dict[str, Any]:
+        """Return the summary after simulating to the end, writing config, metrics and
+        recording into ``folder``."""
         from testbed.recording import TrialRecorder
 
         cfg, sim = self.cfg, self.sim
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        (self.run_dir / "summary.json").unlink(missing_ok=True)
-        write_json_atomic(self.run_dir / "config.json", to_dict(cfg))
-        log = MetricsLog(self.run_dir / "metrics.jsonl")
+        write_json_atomic(folder / "config.json", to_dict(cfg))
+        log = MetricsLog(folder / "metrics.jsonl")
         names = [f"robot{i}" for i in range(sim.n)]
         rec = None
         if cfg.record or self.viewer:
             rec = TrialRecorder(
-                self.run_dir / "recording.rrd" if cfg.record else None,
+                folder / "recording.rrd" if cfg.record else None,
                 recording_id=f"{cfg.study}/{cfg.trial_id}",
                 robot_names=names,
                 spawn_viewer=self.viewer,
@@ -229,7 +279,6 @@ class Trial:
             log.close()
             if rec is not None:
                 rec.close()
-        write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
 
     def _log(self, tick: int, rec, log: MetricsLog, full: bool) -> None:
@@ -264,13 +313,22 @@ class Trial:
                         trajectories=sim.comms.images[i],
                     )
             if full:
-                rec.log_team(coverage=100.0 * sim.team_coverage())
+                coverage = 100.0 * sim.team_coverage()
+                rec.log_team(
+                    coverage=coverage,
+                    sweep_limit=self.sweep_limit,
+                    efficiency=100.0 * coverage / max(self.sweep_limit, 1e-9),
+                    overlap=overlap_share([m.observed for m in sim.maps]),
+                    energy_used=sum(e.used for e in sim.energy),
+                )
         if full:
             log.write(
                 {
                     "tick": tick,
                     "sim_time": sim.time,
                     "team_coverage": 100 * sim.team_coverage(),
+                    "team_energy_used": sum(e.used for e in sim.energy),
+                    "overlap": overlap_share([m.observed for m in sim.maps]),
                     "energy_used": [e.used for e in sim.energy],
                     "coverage": [100 * m.coverage() for m in sim.maps],
                     "poses": poses[:, [0, 1, 3]].round(4),
@@ -281,14 +339,20 @@ class Trial:
         """Return the trial summary: team coverage and per-robot energy, distance, contacts."""
         sim = self.sim
         truth = self.terrain.grid.image()
+        ecfg = self.cfg.sim.energy
         robots = []
         for i in range(sim.n):
             e = sim.energy[i]
+            coverage = 100 * sim.maps[i].coverage()
             row: dict[str, Any] = {
                 "name": f"robot{i}",
-                "coverage": 100 * sim.maps[i].coverage(),
+                "coverage": coverage,
                 "energy_used": e.used,
                 "energy_budget": e.budget,
+                "coverage_per_energy": coverage / e.used if e.used > 0 else None,
+                "energy_climbing": ecfg.k * e.climbed,
+                "energy_abandoned_goals": self.policies[i].energy_abandoned,
+                "energy_seen_ground": float(sim.energy_seen_ground[i]),
                 "distance": e.distance,
                 "climbed": e.climbed,
                 "obstacle_contact_ticks": int(sim.contacts[i, 0]),
@@ -309,11 +373,26 @@ class Trial:
                     "oiou_map": float(metrics.oiou(img, truth[None])[0]),
                 }
             robots.append(row)
+        team = 100 * sim.team_coverage()
+        used = sum(e.used for e in sim.energy)
         return {
             "trial_id": self.cfg.trial_id,
             "seed": self.cfg.seed,
             "predictor": self.cfg.predictor,
-            "team_coverage": 100 * sim.team_coverage(),
+            "world": self.cfg.world,
+            "team_coverage": team,
+            "initial_coverage": self.initial_coverage,
+            "sweep_limit": self.sweep_limit,
+            "efficiency": 100.0 * team / max(self.sweep_limit, 1e-9),
+            "overlap": overlap_share([m.observed for m in sim.maps]),
+            "team_energy_used": used,
+            "coverage_per_energy": team / used if used > 0 else None,
+            "energy": {
+                "distance": sum(ecfg.w * e.distance for e in sim.energy),
+                "climbing": sum(ecfg.k * e.climbed for e in sim.energy),
+                "abandoned_goals": sum(p.energy_abandoned for p in self.policies),
+                "seen_ground": float(sim.energy_seen_ground.sum()),
+            },
             "sim_time": sim.time,
             "wall_time": wall,
             "real_time_factor": sim.time / max(wall, 1e-9),

@@ -105,7 +105,7 @@ def test_drives_to_the_goal_and_does_not_choose_it_again():
 
 
 def test_control_drops_passed_path_points():
-    policy = ExplorationPolicy(PlannerConfig())
+    policy = ExplorationPolicy(PAPER)  # a 1.4 m path, shorter than the band's horizon
     policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
     path = policy.path_xy
     policy.control((1.5, 3.0, 0.0), np.zeros((0, 2)))

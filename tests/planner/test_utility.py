@@ -128,8 +128,10 @@ def test_max_candidates_keeps_the_cheapest():
     observed[10:20, 44:46] = False
     belief = Belief(np.zeros((30, 60), np.float32), observed, resolution=0.1)
     frontiers = find_frontiers(observed, belief.obstacles, min_size=5)
-    cfg = PlannerConfig(max_candidates=1, robot_radius=0.0)
-    everything = evaluate_frontiers(belief, frontiers, (15, 30), PlannerConfig(robot_radius=0.0))
+    cfg = PlannerConfig(utility="paper", max_candidates=1, robot_radius=0.0)
+    everything = evaluate_frontiers(
+        belief, frontiers, (15, 30), PlannerConfig(utility="paper", robot_radius=0.0)
+    )
     (cheapest,) = evaluate_frontiers(belief, frontiers, (15, 30), cfg)
     assert len(everything) > 1
     assert cheapest.cost == pytest.approx(min(c.cost for c in everything))

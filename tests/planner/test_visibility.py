@@ -126,12 +126,31 @@ def test_goal_beyond_the_budget_counts_only_the_paid_part_of_the_path():
 
 
 def test_policy_heads_into_the_unknown_east():
-    policy = ExplorationPolicy(CFG)
+    frontier_only = PlannerConfig(
+        utility="visibility", sensor_range=1.5, robot_radius=0.0, deep_goals=False
+    )
+    policy = ExplorationPolicy(frontier_only)
     cand = policy.plan(_east_unknown(), (1.5, 3.0, 0.0), energy_left=100.0)
     assert cand is not None and cand.goal[1] == 29
     assert cand.info > 0 and cand.utility == pytest.approx(
         cand.info / (cand.cost + CFG.rate_offset), rel=1e-6
     )
+    # With goals inside believed-free unknown ground, it plans a sweep deeper east.
+    deep = ExplorationPolicy(CFG).plan(_east_unknown(), (1.5, 3.0, 0.0), energy_left=100.0)
+    assert deep is not None and deep.goal[1] > 29 and deep.utility > cand.utility
+
+
+def test_deep_goals_stay_out_of_believed_walls():
+    belief = _east_unknown(obstacle_east=True)
+    field = cost_field(belief, (30, 15), CFG)
+    from planner.utility import deep_goals
+
+    allowed = np.isfinite(field.cost)
+    goals = deep_goals(belief, field, allowed, CFG)
+    assert goals
+    for r, c in goals:
+        assert not belief.observed[r, c] and not field.blocked[r, c]
+        assert field.cost[r, c] <= 3 * CFG.sensing_radius * 1.25
 
 
 def test_paper_mode_is_unchanged_by_the_new_fields():

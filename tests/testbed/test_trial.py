@@ -26,7 +26,7 @@ def _small(tmp_path: Path, **kw) -> tuple[Trial, dict]:
 def test_two_robot_trial_finishes_explores_and_keeps_budgets(tmp_path):
     trial, s = _small(tmp_path, seed=1)
     run = trial.run_dir
-    assert run == tmp_path / "default" / "npe__r2__opposite__high__s1"
+    assert run == tmp_path / "default" / "npe__sparse-8x8__r2__opposite__high__s1"
     for name in ("config.json", "summary.json", "metrics.jsonl", "recording.rrd"):
         assert (run / name).is_file()
     assert s["team_coverage"] > s["first_view"] + 10
@@ -79,16 +79,17 @@ def test_same_seed_same_trial(tmp_path):
 
 
 def test_oracle_covers_at_least_as_much_as_npe_on_average(tmp_path):
+    # In the garden world knowing the map pays (issue 9: 39 vs 33 % on these seeds); in the
+    # sparse one the two are within noise of each other.
+    from testbed.worlds import trial_config
+
     cov = {}
     for pred in ("npe", "oracle"):
-        cov[pred] = np.mean(
-            [
-                Trial(TrialConfig(seed=s, predictor=pred, record=False), tmp_path).run()[
-                    "team_coverage"
-                ]
-                for s in range(4)
-            ]
-        )
+        cfgs = [
+            trial_config({"world": "garden", "seed": s, "predictor": pred, "record": False})
+            for s in range(4)
+        ]
+        cov[pred] = np.mean([Trial(c, tmp_path).run()["team_coverage"] for c in cfgs])
     assert cov["oracle"] >= cov["npe"]
 
 
@@ -137,10 +138,9 @@ def test_cli_runs_a_trial_with_flags_and_reports_config_errors(tmp_path, capsys)
     )
     out = capsys.readouterr().out
     assert code == 0
-    assert "team coverage" in out and "oracle__r2__opposite__low__s4" in out
-    summary = json.loads(
-        (tmp_path / "default" / "oracle__r2__opposite__low__s4" / "summary.json").read_text()
-    )
+    assert "team coverage" in out and "oracle__sparse-8x8__r2__opposite__low__s4" in out
+    run = tmp_path / "default" / "oracle__sparse-8x8__r2__opposite__low__s4"
+    summary = json.loads((run / "summary.json").read_text())
     assert summary["predictor"] == "oracle" and len(summary["robots"]) == 2
     assert main(["run", "--robots", "0", "--out", str(tmp_path)]) == 2
     assert "TrialConfig.robots" in capsys.readouterr().err

@@ -1,0 +1,147 @@
+"""Where the energy goes: coverage against the sweep limit for `oracle` and `npe`.
+
+For each world preset, budget and predictor, runs the three start layouts over a few seeds
+(3 robots, 15 x 15 m unless ``--size``) and reports: team coverage, the sweep limit (the most
+the budgets could buy: initial view + 2 s x affordable path / area), efficiency (coverage /
+limit), overlap (cells seen by more than one robot, % of the world), and the team's energy
+split: climbing (Eq. 1's k term), spent re-seeing known ground (energy not matched by a fresh
+swath), and spent on goals later abandoned, each in % of the energy used.
+
+Run from the repository root::
+
+    .venv/bin/python -m benchmarks.exploration_energy [--worlds sparse,garden] [--seeds 0,1]
+        [--budgets low,medium,high] [--predictors oracle,npe] [--utility visibility]
+
+Prints a table and writes JSON (default ``benchmarks/out/exploration_energy.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from testbed.runio import write_json_atomic
+from testbed.starts import LAYOUTS
+from testbed.trial import Trial
+from testbed.worlds import trial_config
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "exploration_energy.json"
+
+
+def _csv(text: str) -> list[str]:
+    return [v for v in text.split(",") if v]
+
+
+def run_cell(
+    world: str,
+    size: float,
+    budget: str,
+    predictor: str,
+    seeds: list[int],
+    utility: str,
+    out_root: Path,
+) -> dict:
+    """Return the mean figures of one (world, budget, predictor) cell over layouts x seeds."""
+    rows = []
+    t0 = time.perf_counter()
+    for seed, layout in itertools.product(seeds, LAYOUTS):
+        cfg = trial_config(
+            {
+                "world": world,
+                "predictor": predictor,
+                "budget": budget,
+                "layout": layout,
+                "seed": seed,
+                "record": False,
+                "study": f"energy-{utility}",
+                "terrain": {"size": [size, size]},
+                "planner": {"utility": utility},
+            }
+        )
+        rows.append(Trial(cfg, out_root=out_root).run())
+    used = np.array([r["team_energy_used"] for r in rows])
+
+    def share(key: str) -> float:
+        return float(100 * np.mean([r["energy"][key] for r in rows] / np.maximum(used, 1e-9)))
+
+    cov = np.array([r["team_coverage"] for r in rows])
+    lim = np.array([r["sweep_limit"] for r in rows])
+    return {
+        "world": world,
+        "size": f"{size:g}x{size:g}",
+        "budget": budget,
+        "predictor": predictor,
+        "utility": utility,
+        "trials": len(rows),
+        "coverage": float(cov.mean()),
+        "coverage_std": float(cov.std()),
+        "sweep_limit": float(lim.mean()),
+        "efficiency": float(np.mean(100 * cov / lim)),
+        "overlap": float(np.mean([r["overlap"] for r in rows])),
+        "energy_used": float(used.mean()),
+        "climbing_pct": share("climbing"),
+        "seen_ground_pct": share("seen_ground"),
+        "abandoned_pct": share("abandoned_goals"),
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def main() -> None:
+    """Run every cell, print a table and write the JSON report."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--worlds", default="sparse", help="comma-separated world presets")
+    p.add_argument("--size", type=float, default=15.0, help="world edge in metres")
+    p.add_argument("--budgets", default="low,medium,high")
+    p.add_argument("--predictors", default="oracle,npe")
+    p.add_argument("--seeds", default="0,1")
+    p.add_argument("--utility", default="visibility", help="planner utility: visibility, paper")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON report path")
+    args = p.parse_args()
+    seeds = [int(s) for s in _csv(args.seeds)]
+    rows = []
+    cols = (
+        "world",
+        "size",
+        "budget",
+        "predictor",
+        "coverage",
+        "sweep_limit",
+        "efficiency",
+        "overlap",
+        "climbing_pct",
+        "seen_ground_pct",
+        "abandoned_pct",
+        "wall_s",
+    )
+    print("  ".join(f"{c:>11}" for c in cols))
+    with tempfile.TemporaryDirectory() as tmp:
+        for world, budget, pred in itertools.product(
+            _csv(args.worlds), _csv(args.budgets), _csv(args.predictors)
+        ):
+            row = run_cell(world, args.size, budget, pred, seeds, args.utility, Path(tmp))
+            rows.append(row)
+            print(
+                "  ".join(
+                    f"{row[c]:>11.1f}" if isinstance(row[c], float) else f"{row[c]:>11}"
+                    for c in cols
+                ),
+                flush=True,
+            )
+    report = {
+        "machine": {"python": platform.python_version(), "processor": platform.processor()},
+        "seeds": seeds,
+        "layouts": list(LAYOUTS),
+        "rows": rows,
+    }
+    write_json_atomic(args.out, report)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
