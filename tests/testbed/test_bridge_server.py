@@ -154,7 +154,8 @@ def test_bad_payloads_are_counted_and_the_server_keeps_running() -> None:
 
 
 def test_a_client_that_reconnects_resumes_control() -> None:
-    served = Served(max_time=5.0, rate=10.0)
+    # 2x real time: 2.5 s of wall time, so a loaded machine still reconnects mid-run.
+    served = Served(max_time=5.0, rate=2.0)
     t0 = served.server._start_time
     first = Client(served.port, v=0.5)
     while not first.poses or first.poses[-1][0] < t0 + 1.0:
