@@ -119,7 +119,7 @@ class ExplorationPolicy:
         start = belief.grid.world_to_cell(robot_xy)
         start = (int(np.clip(start[0], 0, rows - 1)), int(np.clip(start[1], 0, cols - 1)))
         sweeping = cfg.utility == "visibility"
-        field = cost_field(belief, start, cfg, None if sweeping else energy_left)
+        field = cost_field(belief, start, cfg, energy_left)
         sweep = sweep_gain(belief, cfg) if sweeping else None
         frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
         skip = np.concatenate([self.reached_xy, robot_xy[None, :]])

@@ -190,7 +190,12 @@ def cost_field(
     config: PlannerConfig,
     energy_left: float | None = None,
 ) -> CostField:
-    """Return the `CostField` of one Dijkstra run from `start_cell`, pruned at `energy_left`."""
+    """Return the `CostField` of one Dijkstra run from `start_cell`.
+
+    Under the paper utility the run is pruned at `energy_left` (goals beyond it are never
+    candidates); the visibility utility prices every reachable cell, since a goal beyond the
+    budget still pays for the part of its path the budget covers.
+    """
     start = (int(start_cell[0]), int(start_cell[1]))
     obstacles = belief.obstacles
     blocked = inflate_obstacles(obstacles, config.robot_radius / belief.resolution)
@@ -201,7 +206,8 @@ def cost_field(
         window, sub = disc_window(belief.shape, start, config.robot_radius / belief.resolution)
         blocked[window][sub] = obstacles[window][sub]
         blocked[start] = False
-    limit = math.inf if energy_left is None else max(0.0, float(energy_left))
+    pruned = energy_left is not None and config.utility != "visibility"
+    limit = max(0.0, float(energy_left)) if pruned else math.inf
     cost, pred = costs_from(
         blocked,
         belief.heights,
@@ -310,7 +316,7 @@ def evaluate_frontiers(
     """
     sweeping = config.utility == "visibility"
     if field is None:
-        field = cost_field(belief, start_cell, config, None if sweeping else energy_left)
+        field = cost_field(belief, start_cell, config, energy_left)
     budget = math.inf if energy_left is None else float(energy_left)
     allowed = np.isfinite(field.cost)
     if not sweeping:
@@ -353,9 +359,8 @@ def deep_goals(
     """Return goals in unobserved space the belief says are reachable: one per sector x ring.
 
     Around the robot, 16 sectors times rings at path energies of 1 .. `deep_rings` sensing
-    ranges:
-    in each, the allowed unobserved cell whose path energy is nearest the ring's. A robot
-    whose belief is right (a good prediction) can so plan a sweep through open unknown
+    ranges: in each, the allowed unobserved cell whose path energy is nearest the ring's. A
+    robot whose belief is right (a good prediction) can so plan a sweep through open unknown
     ground; a wrong belief sends it into walls it has not seen.
     """
     cost = field.cost

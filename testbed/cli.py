@@ -10,11 +10,18 @@ from __future__ import annotations
 import argparse
 import difflib
 import sys
-import tomllib
 from pathlib import Path
 from typing import Any, NoReturn
 
-from testbed.config import ConfigError, RunFailed, UserError, add_flags, collect_flags, merge
+from testbed.config import (
+    ConfigError,
+    RunFailed,
+    UserError,
+    add_flags,
+    collect_flags,
+    load_toml,
+    merge,
+)
 
 
 def _trial_config(ns: argparse.Namespace) -> Any:
@@ -23,15 +30,7 @@ def _trial_config(ns: argparse.Namespace) -> Any:
 
     data: dict[str, Any] = {}
     if ns.config is not None:
-        path = Path(ns.config)
-        if not path.is_file():
-            raise ConfigError(f"--config {path}: no such file")
-        try:
-            data = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"--config {path}: not valid TOML ({exc})") from None
-        except OSError as exc:
-            raise ConfigError(f"--config {path}: cannot read it ({exc.strerror})") from None
+        data = load_toml(Path(ns.config), "--config")
         data.pop("trials", None)
     data = merge(data, collect_flags(ns, TrialConfig))
     return trial_config(data)

@@ -15,10 +15,12 @@ import inspect
 import math
 import numbers
 import textwrap
+import tomllib
 import types
 import typing
 from collections.abc import Mapping
 from functools import cache
+from pathlib import Path
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -130,6 +132,23 @@ def _coerce(cls: type, name: str, tp: Any, value: Any) -> Any:
             raise ConfigError(f"{where}: expected a string, got {value!r}")
         return value
     return value
+
+
+def load_toml(path: Path, what: str) -> dict[str, Any]:
+    """Return the table of TOML file `path`; ConfigError ``"<what> <path>: ..."`` otherwise.
+
+    `what` names the file's role for the message (``"--config"``, ``"study file"``): a
+    missing file, undecodable text or bad TOML, and an unreadable file each name the fix.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{what} {path}: no such file")
+    try:
+        return tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{what} {path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot read it ({exc.strerror})") from None
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:

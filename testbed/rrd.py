@@ -24,6 +24,13 @@ def read_entity_paths(path: Path) -> set[str]:
     return {p for p in paths if p and not p.startswith("__")}
 
 
+def _times(batch, timeline: str) -> np.ndarray:
+    """Return a chunk's ``timeline`` column: int64 ticks, or float seconds for a duration."""
+    col = batch.column(timeline)
+    t = np.asarray(col.cast("int64").to_numpy(zero_copy_only=False))
+    return t.astype(np.float64) * 1e-9 if str(col.type).startswith("duration") else t
+
+
 def read_scalar_timeseries(
     path: Path, entity: str, timeline: str = "tick"
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -44,10 +51,7 @@ def read_scalar_timeseries(
             continue
         col = batch.column(_SCALARS_COLUMN)
         keep = np.asarray(col.is_valid())
-        tcol = batch.column(timeline)
-        t = np.asarray(tcol.cast("int64").to_numpy(zero_copy_only=False))[keep]
-        if str(tcol.type).startswith("duration"):
-            t = t.astype(np.float64) * 1e-9
+        t = _times(batch, timeline)[keep]
         rows = col.filter(keep)
         flat = np.asarray(rows.flatten().to_numpy(zero_copy_only=False), dtype=np.float64)
         width = max(1, len(flat) // max(1, len(rows)))
@@ -88,9 +92,7 @@ def read_image_series(
         names = batch.schema.names
         if timeline not in names:
             continue
-        tcol = batch.column(timeline)
-        t = np.asarray(tcol.cast("int64").to_numpy(zero_copy_only=False))
-        scale = 1e-9 if str(tcol.type).startswith("duration") else 1
+        t = _times(batch, timeline)
         if "EncodedImage:blob" in names:
             blobs = batch.column("EncodedImage:blob").to_pylist()
             for k, blob in enumerate(blobs):
@@ -100,7 +102,7 @@ def read_image_series(
                 img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
                 if img is None:
                     raise ValueError(f"{path}: {entity} holds an image OpenCV cannot decode")
-                times.append(t[k] * scale)
+                times.append(t[k])
                 images.append(img)
         elif "Image:buffer" in names:
             bufs = batch.column("Image:buffer").to_pylist()
@@ -111,7 +113,7 @@ def read_image_series(
                 h, w = int(fmt[0]["height"]), int(fmt[0]["width"])
                 flat = np.asarray(buf[0], dtype=np.uint8)
                 channels = len(flat) // (h * w)
-                times.append(t[k] * scale)
+                times.append(t[k])
                 images.append(flat.reshape((h, w) if channels == 1 else (h, w, channels)))
     if not images:
         raise KeyError(f"no images {entity!r} on timeline {timeline!r} in {path}")

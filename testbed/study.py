@@ -29,14 +29,13 @@ import os
 import re
 import shutil
 import time
-import tomllib
 import traceback
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from testbed.config import ConfigError, merge
+from testbed.config import ConfigError, load_toml, merge
 
 ENCODED = ("predictor", "world", "size", "robots", "layout", "budget", "seed")
 """Grid axes that TrialConfig.trial_id already spells; every other axis is added to the
@@ -165,12 +164,7 @@ def _axis_data(axis: str, value: Any) -> dict[str, Any]:
 def load_study(path: Path) -> Study:
     """Return the checked study of TOML file ``path`` (ConfigError naming the file and key)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"study file {path}: no such file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"study file {path}: not valid TOML ({exc})") from None
+    data = load_toml(path, "study file")
     unknown = sorted(set(data) - {"study", "base", "grid"})
     if unknown:
         raise ConfigError(f"{path}: unknown table [{unknown[0]}]; a study has [study], [base], "

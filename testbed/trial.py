@@ -312,28 +312,32 @@ class Trial:
                         confidence=None if pred is None else pred[1],
                         trajectories=sim.comms.images[i],
                     )
-            if full:
-                coverage = 100.0 * sim.team_coverage()
-                rec.log_team(
-                    coverage=coverage,
-                    sweep_limit=self.sweep_limit,
-                    efficiency=100.0 * coverage / max(self.sweep_limit, 1e-9),
-                    overlap=overlap_share([m.observed for m in sim.maps]),
-                    energy_used=sum(e.used for e in sim.energy),
-                )
-        if full:
-            log.write(
-                {
-                    "tick": tick,
-                    "sim_time": sim.time,
-                    "team_coverage": 100 * sim.team_coverage(),
-                    "team_energy_used": sum(e.used for e in sim.energy),
-                    "overlap": overlap_share([m.observed for m in sim.maps]),
-                    "energy_used": [e.used for e in sim.energy],
-                    "coverage": [100 * m.coverage() for m in sim.maps],
-                    "poses": poses[:, [0, 1, 3]].round(4),
-                }
+        if not full:
+            return
+        # Team figures once per logging period, for the recording and metrics.jsonl alike.
+        coverage = 100.0 * sim.team_coverage()
+        overlap = overlap_share([m.observed for m in sim.maps])
+        used = sum(e.used for e in sim.energy)
+        if rec is not None:
+            rec.log_team(
+                coverage=coverage,
+                sweep_limit=self.sweep_limit,
+                efficiency=100.0 * coverage / max(self.sweep_limit, 1e-9),
+                overlap=overlap,
+                energy_used=used,
             )
+        log.write(
+            {
+                "tick": tick,
+                "sim_time": sim.time,
+                "team_coverage": coverage,
+                "team_energy_used": used,
+                "overlap": overlap,
+                "energy_used": [e.used for e in sim.energy],
+                "coverage": [100 * m.coverage() for m in sim.maps],
+                "poses": poses[:, [0, 1, 3]].round(4),
+            }
+        )
 
     def summary(self, wall: float) -> dict[str, Any]:
         """Return the trial summary: team coverage and per-robot energy, distance, contacts."""

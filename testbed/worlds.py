@@ -9,12 +9,11 @@ preset's name in ``TrialConfig.world``. Every entry point that builds a trial fr
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from testbed.config import ConfigError, from_dict, merge
+from testbed.config import ConfigError, from_dict, load_toml, merge
 
 WORLDS_DIR = Path(__file__).resolve().parents[1] / "runs" / "worlds"
 DEFAULT_WORLD = "sparse"
@@ -33,10 +32,7 @@ def load_world(name: str) -> dict[str, Any]:
             f"TrialConfig.world = {name!r}: no preset {path}; choose one of "
             f"{', '.join(world_names())}"
         )
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"world preset {path}: not valid TOML ({exc})") from None
+    data = load_toml(path, "world preset")
     if "world" in data:
         raise ConfigError(f"world preset {path} must not set 'world' itself")
     return data
