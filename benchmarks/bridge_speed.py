@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from testbed.runio import write_json_atomic
+from testbed.core.runio import write_json_atomic
 
-CLI = [sys.executable, "-m", "testbed.cli"]
+CLI = [sys.executable, "-m", "testbed.app.cli"]
 SMALL = [
     "--terrain-size", "8,8", "--terrain-obstacles-fraction", "0.06", "--robots", "2",
     "--predictor", "npe", "--budget-energy", "25", "--sim-comms-range", "3",
@@ -67,9 +67,9 @@ def _run(cmds: list[list[str]], timeout: float) -> None:
 
 def echo(port: int, robots: int, out: Path) -> None:
     """Answer every robot's scan with a TwistStamped until the bridge goes away."""
-    from testbed.bridge import messages
-    from testbed.bridge.server import SERVER_NODE
-    from testbed.bridge.transport import Context, NetConfig, Node
+    from testbed.app.bridge import messages
+    from testbed.app.bridge.server import SERVER_NODE
+    from testbed.app.bridge.transport import Context, NetConfig, Node
 
     ctx = Context(NetConfig(listen=("tcp/127.0.0.1:0",), connect=(f"tcp/127.0.0.1:{port}",)))
     gone = threading.Event()
@@ -103,7 +103,7 @@ def echo(port: int, robots: int, out: Path) -> None:
 
 def latency(seconds: float) -> dict[str, Any]:
     """Return scan / command latency (ms) and message rates with 6 robots at 1x."""
-    from testbed.bridge.server import percentiles
+    from testbed.app.bridge.server import percentiles
 
     with tempfile.TemporaryDirectory() as tmp:
         port = _port()

@@ -27,7 +27,7 @@ import numpy as np
 from predictor.data import MapDataset, generate, get_preset
 from predictor.data.presets import DataPreset, format_bytes
 from predictor.data.samples import explore, map_context, other_robots
-from testbed.runio import write_json_atomic
+from testbed.core.runio import write_json_atomic
 
 
 def split_times(preset: DataPreset, maps: int, seed: int = 0) -> dict[str, float]:

@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-from testbed.runio import write_json_atomic
-from testbed.starts import LAYOUTS
-from testbed.trial import Trial
-from testbed.worlds import trial_config
+from testbed.app.trial import Trial
+from testbed.app.worlds import trial_config
+from testbed.core.runio import write_json_atomic
+from testbed.world.starts import LAYOUTS
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "exploration_energy.json"
 

@@ -30,14 +30,14 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from planner.astar import astar, inflate_obstacles
 from planner.config import PlannerConfig
 from planner.elastic_band import ElasticBand
 from planner.frontiers import find_frontiers
 from planner.policy import ExplorationPolicy
 from planner.utility import Belief, cost_field, evaluate_frontiers
-from testbed.maps import Z_MAX, heights_to_image
-from testbed.runio import write_json_atomic
+from testbed.core.grid import astar, inflate_obstacles
+from testbed.core.maps import Z_MAX, heights_to_image
+from testbed.core.runio import write_json_atomic
 
 CASES = (("15m-0.1m", 150, 0.1), ("15m-224", 224, 15.0 / 224), ("30m-450", 450, 30.0 / 450))
 SENSOR_RANGE = 3.0  # m, radius of each observed disc along the walk

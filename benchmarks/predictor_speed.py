@@ -19,10 +19,9 @@ import torch
 
 from predictor import registry
 from predictor.consistency import sample, sample_steps
+from predictor.forward import mpn_cond, obstacle_logits, reg_forward
 from predictor.learned import FourCNet
-from predictor.train.mpn import mpn_cond
-from predictor.train.regression import obstacle_logits, reg_forward
-from testbed.runio import write_json_atomic
+from testbed.core.runio import write_json_atomic
 
 
 def _median_ms(fn, repeats: int) -> float:

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from testbed.runio import write_json_atomic
-from testbed.trial import Trial, TrialConfig
+from testbed.app.trial import Trial, TrialConfig
+from testbed.core.runio import write_json_atomic
 
 STAGES = ("physics", "sensing", "comms", "prediction", "planning", "logging")
 

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from testbed.runio import write_json_atomic
-from testbed.sim import SimConfig, TeamSim
-from testbed.starts import start_poses
-from testbed.terrain import TerrainConfig, generate_terrain
+from testbed.core.runio import write_json_atomic
+from testbed.world.sim import SimConfig, TeamSim
+from testbed.world.starts import start_poses
+from testbed.world.terrain import TerrainConfig, generate_terrain
 
 REPEATS = 2  # each loop variant runs twice; the best counts (the machine is shared)
 

@@ -10,7 +10,8 @@ of the free cells (raw free cells, 4-connected) and of the planner's configurati
 8-connected), the detour factor (8-connected shortest path in configuration space over the
 straight line, mean over random pairs of the largest component: what an optimistic planner
 that assumes unknown space free underestimates), the climb per metre along straight grid
-lines (Eq. 1 charges k times it), and whether `testbed.starts` places 3 robots in every layout.
+lines (Eq. 1 charges k times it), and whether `testbed.world.starts` places 3 robots in
+every layout.
 """
 
 from __future__ import annotations
@@ -25,13 +26,13 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-import testbed.terrain as terrain_mod
-from planner.astar import inflate_obstacles
+import testbed.world.terrain as terrain_mod
 from planner.config import PlannerConfig
-from testbed.runio import write_json_atomic
-from testbed.starts import LAYOUTS, start_poses
-from testbed.terrain import generate_terrain
-from testbed.worlds import trial_config, world_names
+from testbed.app.worlds import trial_config, world_names
+from testbed.core.grid import inflate_obstacles
+from testbed.core.runio import write_json_atomic
+from testbed.world.starts import LAYOUTS, start_poses
+from testbed.world.terrain import generate_terrain
 
 PAIRS = 24  # random start/goal pairs per world for the detour factor
 

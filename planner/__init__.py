@@ -4,15 +4,6 @@ energy-optimal grid paths, elastic-band control and the per-robot decentralized 
 Works on numpy arrays only (no MuJoCo), so it runs on a real robot's maps.
 """
 
-from planner.astar import (
-    GridPath,
-    astar,
-    build_graph,
-    costs_from,
-    grid_path,
-    inflate_obstacles,
-    path_to,
-)
 from planner.config import WEIGHT_PRESETS, PlannerConfig
 from planner.elastic_band import ElasticBand, deform_band, resample_path, wrap_angle
 from planner.frontiers import (
@@ -31,6 +22,15 @@ from planner.utility import (
     evaluate_frontiers,
     evaluate_goal,
     information_gain,
+)
+from testbed.core.grid import (
+    GridPath,
+    astar,
+    build_graph,
+    costs_from,
+    grid_path,
+    inflate_obstacles,
+    path_to,
 )
 
 __all__ = [

@@ -31,7 +31,10 @@ from functools import cached_property
 import numpy as np
 from scipy import ndimage
 
-from planner.astar import (
+from planner.config import PlannerConfig
+from planner.frontiers import Frontier, reachable_goal
+from planner.visibility import SweepGain, viewpoints
+from testbed.core.grid import (
     GridPath,
     costs_from,
     disc_offsets_mask,
@@ -39,11 +42,8 @@ from planner.astar import (
     grid_path,
     inflate_obstacles,
 )
-from planner.astar import path_to as _path_to
-from planner.config import PlannerConfig
-from planner.frontiers import Frontier, reachable_goal
-from planner.visibility import SweepGain, viewpoints
-from testbed.maps import OBSTACLE_THRESHOLD, Z_MAX, GridMap, image_to_heights
+from testbed.core.grid import path_to as _path_to
+from testbed.core.maps import OBSTACLE_THRESHOLD, Z_MAX, GridMap, image_to_heights
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class Belief:
     """What one robot plans on: its predicted map image, what it observed, and confidence.
 
     image: predicted map image, float32 ``[H, W]`` in [0, 1] (observed cells hold observed
-        values), encoded as in `testbed.maps.heights_to_image`.
+        values), encoded as in `testbed.core.maps.heights_to_image`.
     observed: bool ``[H, W]``, True where the robot has observed.
     resolution: cell edge in metres.
     origin: world ``(x, y)`` in metres of the grid's lower-left corner.
@@ -141,7 +141,7 @@ class CostField:
     start: ``(row, col)`` of the robot.
     blocked: bool ``[H, W]`` cells the robot's centre may not enter.
     cost: float ``[H, W]`` Eq. 1 energy from the start, inf where unreachable or over budget.
-    pred: int ``[H, W]`` predecessor grid of `planner.astar.costs_from`.
+    pred: int ``[H, W]`` predecessor grid of `testbed.core.grid.costs_from`.
     """
 
     start: tuple[int, int]

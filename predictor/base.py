@@ -1,7 +1,7 @@
 """The one predictor interface of DESIGN.md, and its non-learned reference methods.
 
 ``predict(observed, mask, trajectories) -> Prediction`` on batches ``[B, H, W]`` (one row
-per robot), all in the map image convention of ``testbed.maps``. Observed cells come back
+per robot), all in the map image convention of ``testbed.core.maps``. Observed cells come back
 unchanged. Confidence is in [0, 1] (1 = certain) or None for methods without one.
 """
 
@@ -12,7 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from testbed.maps import OBSTACLE_THRESHOLD, GridMap
+from testbed.core.maps import OBSTACLE_THRESHOLD, GridMap
 
 
 @dataclass

@@ -6,7 +6,7 @@
 writes ``samples.csv`` (one row per method x condition x sample), ``table.md`` (means +-
 std, Friedman and Bonferroni-corrected Wilcoxon tests), ``stats.json`` and ``figure.png``
 (Fig. 7 style) into ``--out``. Mistakes in the flags, a missing dataset, weights or DB
-database raise `testbed.config.UserError` subclasses (one line, exit code 2).
+database raise `testbed.core.config.UserError` subclasses (one line, exit code 2).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import numpy as np
 
 from predictor import evaluate, registry
 from predictor.data.store import SPLITS, DatasetError
-from testbed.config import ConfigError
-from testbed.runio import ensure_dir
+from testbed.core.config import ConfigError
+from testbed.core.runio import ensure_dir
 
 
 def add_eval_command(sub: argparse._SubParsersAction) -> None:

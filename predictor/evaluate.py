@@ -20,7 +20,7 @@ import numpy as np
 
 from predictor import metrics
 from predictor.base import Predictor
-from testbed import stats as paired
+from testbed.core import stats as paired
 
 METRICS = ("mse", "oiou", "fsim", "vts")
 LOWER_IS_BETTER = {"mse"}

@@ -16,6 +16,7 @@ import torch
 
 from predictor.base import Prediction, check_batch
 from predictor.consistency import sample, sample_steps
+from predictor.forward import from_signed, mpn_cond, obstacle_logits, reg_forward
 from predictor.models import (
     AEMConfig,
     CNConfig,
@@ -25,9 +26,6 @@ from predictor.models import (
     get_preset,
 )
 from predictor.tiling import predict_tiled, window_starts
-from predictor.train.data import from_signed
-from predictor.train.mpn import mpn_cond
-from predictor.train.regression import obstacle_logits, reg_forward
 from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, read_sidecar
 
 WORLD_EXTENT = 15.0  # m covered by one model window (the datasets' map size)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from predictor import fsim as _fsim
-from testbed.maps import OBSTACLE_THRESHOLD
+from testbed.core.maps import OBSTACLE_THRESHOLD
 
 TRAJECTORY_LEVEL = 0.5  # trajectory image value above which a cell is on a trajectory
 

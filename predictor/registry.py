@@ -11,8 +11,8 @@ from pathlib import Path
 from predictor.base import NonPredictive, Oracle, Predictor
 from predictor.baselines import DatabasePredictor, Inpaint
 from predictor.baselines.db import DEFAULT_DATABASE
-from testbed.config import UserError
-from testbed.maps import GridMap
+from testbed.core.config import UserError
+from testbed.core.maps import GridMap
 
 
 class DatabaseError(UserError, FileNotFoundError):

@@ -17,9 +17,9 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from testbed.config import UserError
-from testbed.runio import give_default_mode, write_json_atomic
-from testbed.runio import sha256_file as sha256
+from testbed.core.config import UserError
+from testbed.core.runio import give_default_mode, write_json_atomic
+from testbed.core.runio import sha256_file as sha256
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "weights"
 

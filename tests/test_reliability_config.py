@@ -14,9 +14,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from testbed.cli import _trial_config, build_parser
-from testbed.config import ConfigError, check_range, field_docs, from_dict
-from testbed.trial import TrialConfig
+from testbed.app.cli import _trial_config, build_parser
+from testbed.app.trial import TrialConfig
+from testbed.core.config import ConfigError, check_range, field_docs, from_dict
 
 
 def _leaves(cls: type, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:

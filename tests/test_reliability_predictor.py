@@ -19,8 +19,8 @@ from predictor import registry
 from predictor.data import DataPreset
 from predictor.data.presets import PRESETS
 from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, save_weights
-from testbed.cli import main
-from testbed.obstacles import ObstacleConfig
+from testbed.app.cli import main
+from testbed.world.obstacles import ObstacleConfig
 
 TINY = DataPreset(
     name="tiny",

@@ -16,13 +16,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbed import viewer
-from testbed.cli import main
-from testbed.runio import STAGING_PREFIX, OutputError, StagedRun, default_file_mode, is_complete
-from testbed.starts import start_poses
-from testbed.terrain import TerrainConfig, generate_terrain
-from testbed.trial import Trial
-from testbed.world import ARENA_MB_BASE, ARENA_MB_PER_ROBOT, PhysicsDivergence, World, WorldConfig
+from testbed.app import viewer
+from testbed.app.cli import main
+from testbed.app.trial import Trial
+from testbed.core.runio import (
+    STAGING_PREFIX,
+    OutputError,
+    StagedRun,
+    default_file_mode,
+    is_complete,
+)
+from testbed.world.physics import (
+    ARENA_MB_BASE,
+    ARENA_MB_PER_ROBOT,
+    PhysicsDivergence,
+    World,
+    WorldConfig,
+)
+from testbed.world.starts import start_poses
+from testbed.world.terrain import TerrainConfig, generate_terrain
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["--terrain-size", "8,8", "--robots", "2", "--predictor", "npe", "--no-progress"]
@@ -51,7 +63,7 @@ def _leftovers(study: Path) -> list[str]:
 
 
 def _start(args: list[str], out: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "testbed.cli", "run", *args, "--out", str(out)]
+    cmd = [sys.executable, "-m", "testbed.app.cli", "run", *args, "--out", str(out)]
     return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 

@@ -2,7 +2,7 @@
 
 `add_data_commands(subparsers)` adds them to the ``fourcnet`` parser (testbed/cli.py); each
 sets ``func(namespace) -> exit code``. ``python -m predictor.data.cli data ...`` runs them
-on their own. User mistakes raise `testbed.config.UserError` subclasses (exit code 2): a
+on their own. User mistakes raise `testbed.core.config.UserError` subclasses (exit code 2): a
 dataset made with other settings is never replaced without ``--overwrite``, and ``info``
 re-hashes every shard file against the manifest.
 """
@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from predictor.data.presets import PRESETS
-from testbed.config import ConfigError, UserError
+from testbed.core.config import ConfigError, UserError
 
 
 def _positive(flag: str, value: int | None, low: int) -> None:
@@ -63,7 +63,7 @@ def _cmd_generate(ns: argparse.Namespace) -> int:
     """Return 0 after generating a dataset as the flags say."""
     from predictor.data.generate import generate, generation_key
     from predictor.data.presets import get_preset
-    from testbed.runio import ensure_dir
+    from testbed.core.runio import ensure_dir
 
     _positive("--count", ns.count, 1)
     _positive("--seed", ns.seed, 0)
@@ -122,7 +122,7 @@ def _cmd_predicted(ns: argparse.Namespace) -> int:
     from predictor import registry
     from predictor.data.predicted import generate_predicted
     from predictor.data.store import MANIFEST, DatasetError, MapDataset
-    from testbed.runio import ensure_dir, sha256_file
+    from testbed.core.runio import ensure_dir, sha256_file
 
     if ns.predictor not in registry.names() or ns.predictor == "oracle":
         names = [n for n in registry.names() if n != "oracle"]

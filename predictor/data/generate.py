@@ -39,7 +39,7 @@ from predictor.data.store import (
     shard_name,
     write_json_atomic,
 )
-from testbed.config import to_dict
+from testbed.core.config import to_dict
 
 __all__ = ["generate", "make_map_samples", "split_maps", "generation_key", "shard_plan"]
 

@@ -12,10 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from testbed.config import ConfigError, check_range
-from testbed.maps import Z_MAX
-from testbed.obstacles import ObstacleConfig
-from testbed.terrain import TerrainConfig
+from testbed.core.config import ConfigError, check_range
+from testbed.core.maps import Z_MAX
+from testbed.world.obstacles import ObstacleConfig
+from testbed.world.terrain import TerrainConfig
 
 NPY_HEADER_BYTES = 128  # bytes of a version-1 .npy header for the shapes written here
 

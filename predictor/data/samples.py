@@ -3,9 +3,9 @@
 Each sample pairs a ground-truth map with
 
 - the trajectories of 2-6 other robots (or none): each robot drives an energy-optimal A*
-  path (`planner.astar`) between a random feasible start and goal; the paper aggregates all
+  path (`testbed.core.grid`) between a random feasible start and goal; the paper aggregates all
   robots into one trajectory, so the union of their path cells is the trajectory, and for
-  each CSP q every position survives one Bernoulli(q) event (`testbed.comms.thin`, Eq. 4)
+  each CSP q every position survives one Bernoulli(q) event (`testbed.world.comms.thin`, Eq. 4)
   before rasterising into one binary image per q;
 - an observed mask shaped like an exploring robot's view: the robot drives A* legs from a
   random start to successive goals (the nearest of a few random unobserved reachable cells,
@@ -30,11 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from planner.astar import astar, inflate_obstacles
 from predictor.data.presets import DataPreset
 from predictor.data.visibility import RayTable, observe_along, ray_table
-from testbed.comms import thin
-from testbed.terrain import Terrain, generate_terrain
+from testbed.core.grid import astar, inflate_obstacles
+from testbed.world.comms import thin
+from testbed.world.terrain import Terrain, generate_terrain
 
 MAX_LEGS = 1000  # A* legs an exploring robot may drive before giving up on its target
 GOAL_CANDIDATES = 8  # random unobserved cells of which the nearest becomes the next goal

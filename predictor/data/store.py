@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from testbed.config import UserError
-from testbed.runio import sha256_file
+from testbed.core.config import UserError
+from testbed.core.runio import sha256_file
 
 GENERATOR_VERSION = "fourcnet-data/1"  # bump whenever the sampling algorithm or layout changes
 MANIFEST = "manifest.json"
@@ -328,7 +328,7 @@ class MapDataset:
 
     def __init__(self, path: str | Path, split: str = "train", verify: bool = True) -> None:
         from predictor.data.presets import DataPreset
-        from testbed.config import from_dict
+        from testbed.core.config import from_dict
 
         if split not in SPLITS:
             raise ValueError(f"split must be one of {', '.join(SPLITS)}; got {split!r}")

@@ -7,7 +7,7 @@ the world). Because every pose is a cell centre, the cells a beam crosses relati
 pose are the same everywhere: `ray_table` computes them once (exact up to 1/200 of a cell,
 the sampling step of the beam), and `observe_along` looks up a whole batch of poses at once.
 
-This mirrors `testbed.mapping` (cells a beam passes over are observed; the cell hit on an
+This mirrors `testbed.world.mapping` (cells a beam passes over are observed; the cell hit on an
 obstacle becomes obstacle) on the dataset's coarser grid, without MuJoCo.
 """
 

@@ -28,8 +28,8 @@ from predictor.models import config_dict, get_preset, n_params
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig
 from predictor.weights import WEIGHTS_DIR, WeightsError, save_weights, sha256
-from testbed.config import ConfigError
-from testbed.runio import ensure_dir
+from testbed.core.config import ConfigError
+from testbed.core.runio import ensure_dir
 
 NETS = ("cmtp", "reg", "mpn", "cn", "aem", "taem", "obstacle")
 
@@ -174,8 +174,8 @@ def calibrate_head(ns, net, traj, val: ArrayData, wdir: Path) -> tuple[float, di
     import numpy as np
 
     from predictor import metrics
+    from predictor.forward import obstacle_logits
     from predictor.learned import _tensors, head_combine, weights_path
-    from predictor.train.regression import obstacle_logits
 
     n = min(CALIBRATION_SAMPLES, len(val))
     truth = val.truth[:n].astype(np.float32) / 255.0

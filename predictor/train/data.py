@@ -66,11 +66,4 @@ class ArrayData:
         return out
 
 
-def to_signed(x: torch.Tensor) -> torch.Tensor:
-    """Return a [0, 1] map as the consistency model's [-1, 1] space."""
-    return 2.0 * x - 1.0
 
-
-def from_signed(x: torch.Tensor) -> torch.Tensor:
-    """Return a [-1, 1] map as a [0, 1] image."""
-    return ((x + 1.0) / 2.0).clamp(0.0, 1.0)

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from testbed.config import RunFailed, UserError, check_range
+from testbed.core.config import RunFailed, UserError, check_range
 
 
 class TrainingDiverged(RunFailed, RuntimeError):

@@ -14,20 +14,11 @@ from pathlib import Path
 import torch
 
 from predictor.consistency import ct_loss, ema_update, mu_schedule, n_schedule
+from predictor.forward import mpn_cond, reg_forward, to_signed
 from predictor.losses import make_loss
 from predictor.models import ModelPreset, MPNConfig
-from predictor.train.data import ArrayData, to_signed
+from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
-from predictor.train.regression import reg_forward
-
-
-def mpn_cond(b: dict[str, torch.Tensor], prior: torch.Tensor | None) -> torch.Tensor:
-    """Return the condition channels: observed image and mask in [-1, 1] (+ prior)."""
-    obs = torch.where(b["mask"] > 0.5, to_signed(b["observed"]), torch.zeros_like(b["mask"]))
-    parts = [obs, to_signed(b["mask"])]
-    if prior is not None:
-        parts.append(to_signed(prior))
-    return torch.cat(parts, 1)
 
 
 def train_mpn(

@@ -11,17 +11,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from predictor.forward import obstacle_logits, reg_forward
 from predictor.models import ModelPreset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
-
-
-def reg_forward(net, traj_enc, b: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Return unet-reg's map in [0, 1] with observed cells re-imposed."""
-    with torch.no_grad():
-        _, tokens = traj_enc(b["traj"])
-    out = torch.sigmoid(net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float())
-    return torch.where(b["mask"] > 0.5, b["observed"], out)
 
 
 def masked_mse(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
@@ -140,11 +133,6 @@ def train_aem(
     return net, tr
 
 
-def obstacle_logits(net, traj_enc, b: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Return the obstacle head's per-cell logits ``[B, 1, S, S]`` (same inputs as unet-reg)."""
-    with torch.no_grad():
-        _, tokens = traj_enc(b["traj"])
-    return net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float()
 
 
 def bce_dice(logits: torch.Tensor, target: torch.Tensor, region: torch.Tensor) -> torch.Tensor:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-from testbed.maps import OBSTACLE_VALUE, TERRAIN_SCALE
+from testbed.core.maps import OBSTACLE_VALUE, TERRAIN_SCALE
 
 
 def smooth_images(rng: np.random.Generator, n: int, size: int, sigma: float) -> np.ndarray:

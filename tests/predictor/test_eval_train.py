@@ -13,7 +13,7 @@ import torch
 from predictor.data import DataPreset, generate
 from predictor.learned import RegressionPredictor
 from predictor.train.loop import TrainConfig, Trainer, TrainingDiverged
-from testbed.cli import main
+from testbed.app.cli import main
 
 TINY = DataPreset(name="tiny", cells=32, world_size=7.5, count=24, shard_size=8, samples_per_map=2)
 

@@ -129,7 +129,7 @@ def test_batch_shapes_and_broadcasting(rng: np.random.Generator) -> None:
         one = metrics.evaluate(pred[b], truth, mask, traj)
         for key, v in one.items():
             assert_allclose(v, out[key][b : b + 1], rtol=1e-5, err_msg=key)
-    # 2-D calls (as testbed.trial's callers may make) still give a scalar-like value.
+    # 2-D calls (as testbed.app.trial's callers may make) still give a scalar-like value.
     assert np.ndim(metrics.mse(pred[1], truth)) == 0
     assert "vts_map" not in metrics.evaluate(pred, truth, mask)
     assert "fsim_map" not in metrics.evaluate(pred, truth, mask, fsim_metric=False)

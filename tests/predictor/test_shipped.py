@@ -47,8 +47,8 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
     "name", ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-paper", "unet-reg", "aem", "taem"]
 )
 def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
-    from testbed.terrain import TerrainConfig
-    from testbed.trial import Trial, TrialConfig
+    from testbed.app.trial import Trial, TrialConfig
+    from testbed.world.terrain import TerrainConfig
 
     cfg = TrialConfig(
         robots=2,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from testbed.maps import GridMap
-from testbed.obstacles import Obstacle, rasterize
-from testbed.terrain import Terrain
+from testbed.core.maps import GridMap
+from testbed.world.obstacles import Obstacle, rasterize
+from testbed.world.terrain import Terrain
 
 
 def box_piece(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-from testbed.bridge import messages as M
-from testbed.lidar import LaserScan
+from testbed.app.bridge import messages as M
+from testbed.world.lidar import LaserScan
 
 
 def _stamp(t: float) -> dict:
@@ -245,11 +245,11 @@ def test_datum_round_trip() -> None:
 def test_stack_rebuilds_scans_and_maps_bit_for_bit() -> None:
     """The external stack's ScanFrame from (scan, odom, tf) equals the simulator's, so its
     map from received messages equals the in-process map exactly."""
-    from testbed.bridge.robot import beam_angles, obstacle_points, scan_frame
-    from testbed.bridge.server import build_world
-    from testbed.mapping import RobotMap
-    from testbed.sim import TeamSim
-    from testbed.worlds import trial_config
+    from testbed.app.bridge.robot import beam_angles, obstacle_points, scan_frame
+    from testbed.app.bridge.server import build_world
+    from testbed.app.worlds import trial_config
+    from testbed.world.mapping import RobotMap
+    from testbed.world.sim import TeamSim
 
     cfg = trial_config({"terrain": {"size": [6, 6], "obstacles": {"fraction": 0.03}}, "robots": 1})
     terrain, starts, budget = build_world(cfg)

@@ -26,8 +26,8 @@ from typing import Any
 
 import pytest
 
-from testbed.trial import Trial
-from testbed.worlds import trial_config
+from testbed.app.trial import Trial
+from testbed.app.worlds import trial_config
 
 TRIAL = {
     "terrain": {"size": [8, 8], "obstacles": {"fraction": 0.06}},
@@ -82,7 +82,7 @@ def _bridged(
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """Run serve + two robot processes; return the server's and the stacks' summaries."""
     port = _port()
-    cli = [sys.executable, "-m", "testbed.cli"]
+    cli = [sys.executable, "-m", "testbed.app.cli"]
     server = subprocess.Popen(
         [
             *cli,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from testbed.bridge import keys, messages
+from testbed.app.bridge import keys, messages
 
 STRING_HASH = "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
 ADD_TWO_INTS_HASH = "RIHS01_e118de6bf5eeb66a2491b5bda11202e7b68f198d6f67922cf30364858239c81a"

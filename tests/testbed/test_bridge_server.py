@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from testbed.bridge import keys, messages
-from testbed.bridge.config import ServeConfig
-from testbed.bridge.server import BridgeServer
-from testbed.bridge.transport import Context, NetConfig, Node
-from testbed.worlds import trial_config
+from testbed.app.bridge import keys, messages
+from testbed.app.bridge.config import ServeConfig
+from testbed.app.bridge.server import BridgeServer
+from testbed.app.bridge.transport import Context, NetConfig, Node
+from testbed.app.worlds import trial_config
 
 
 def free_port() -> int:
@@ -221,8 +221,8 @@ def test_mcap_records_what_crossed_the_wire(tmp_path: Path) -> None:
 
 
 def test_loopback_by_default_and_config_errors_name_the_field() -> None:
-    from testbed.bridge.config import StackConfig
-    from testbed.config import ConfigError
+    from testbed.app.bridge.config import StackConfig
+    from testbed.core.config import ConfigError
 
     assert NetConfig().listen == ("tcp/127.0.0.1:7447",)
     with pytest.raises(ConfigError, match="not a loopback address.*--allow-remote"):

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from testbed.jackal import MAX_WHEEL_SPEED, Jackal
-from testbed.world import World
+from testbed.world.jackal import MAX_WHEEL_SPEED, Jackal
+from testbed.world.physics import World
 
 from .helpers import hand_terrain, hill
 

@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from testbed.comms import Comms, CommsConfig, rasterize_points, thin
-from testbed.config import ConfigError
-from testbed.energy import EnergyConfig, EnergyMeter
-from testbed.maps import GridMap
-from testbed.sim import SimConfig, TeamSim
+from testbed.core.config import ConfigError
+from testbed.core.maps import GridMap
+from testbed.world.comms import Comms, CommsConfig, rasterize_points, thin
+from testbed.world.energy import EnergyConfig, EnergyMeter
+from testbed.world.sim import SimConfig, TeamSim
 
 from .helpers import hand_terrain, hill
 
@@ -80,9 +80,9 @@ def test_comms_config_rejects_bad_csp():
 
 
 def test_parallel_and_overlapped_sensing_give_the_same_maps_as_sequential():
-    from testbed.lidar import LidarConfig
-    from testbed.mapping import MappingConfig
-    from testbed.world import WorldConfig
+    from testbed.world.lidar import LidarConfig
+    from testbed.world.mapping import MappingConfig
+    from testbed.world.physics import WorldConfig
 
     t = hand_terrain(heights=hill(height=0.2))
     starts = [(3.0, 3.0, 0.0), (7.0, 3.0, 2.0), (5.0, 7.0, -1.0)]

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from testbed.trial import Trial, overlap_share, sweep_limit
-from testbed.worlds import trial_config
+from testbed.app.trial import Trial, overlap_share, sweep_limit
+from testbed.app.worlds import trial_config
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from testbed.lidar import HIT_OBSTACLE, HIT_ROBOT, LidarConfig
-from testbed.world import World, WorldConfig
+from testbed.world.lidar import HIT_OBSTACLE, HIT_ROBOT, LidarConfig
+from testbed.world.physics import World, WorldConfig
 
 from .helpers import box_piece, hand_terrain
 

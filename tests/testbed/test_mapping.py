@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from testbed.lidar import HIT_OBSTACLE
-from testbed.mapping import MappingConfig, RobotMap
-from testbed.maps import heights_to_image
-from testbed.world import World
+from testbed.core.maps import heights_to_image
+from testbed.world.lidar import HIT_OBSTACLE
+from testbed.world.mapping import MappingConfig, RobotMap
+from testbed.world.physics import World
 
 from .helpers import box_piece, hand_terrain, hill
 

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from testbed.config import ConfigError
-from testbed.obstacles import ObstacleConfig, rasterize
-from testbed.placement import _overlap, _poly_distance, place_obstacles
-from testbed.terrain import TerrainConfig, generate_terrain
-from testbed.worlds import trial_config
+from testbed.app.worlds import trial_config
+from testbed.core.config import ConfigError
+from testbed.world.obstacles import ObstacleConfig, rasterize
+from testbed.world.placement import _overlap, _poly_distance, place_obstacles
+from testbed.world.terrain import TerrainConfig, generate_terrain
 
 GARDEN_KINDS = ("grove", "hedge", "plot", "bed", "bush", "trees")
 

@@ -13,10 +13,10 @@ import rerun as rr
 from numpy.testing import assert_allclose, assert_array_equal
 from rerun.chunk import RrdReader
 
-from testbed.maps import GridMap
-from testbed.recording import TrialRecorder, encode_png, observed_codes, obstacle_boxes
-from testbed.rrd import read_entity_paths, read_scalar_series, read_scalar_timeseries
-from testbed.viewer import find_recording, view, viewer_command, web_viewer_url
+from testbed.app.recording import TrialRecorder, encode_png, observed_codes, obstacle_boxes
+from testbed.app.rrd import read_entity_paths, read_scalar_series, read_scalar_timeseries
+from testbed.app.viewer import find_recording, view, viewer_command, web_viewer_url
+from testbed.core.maps import GridMap
 
 ROBOTS = ["robot0", "robot1"]
 N = 40  # cells per side of the synthetic map

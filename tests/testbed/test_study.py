@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from testbed import study as st
-from testbed.config import ConfigError
-from testbed.study import StudyRun, expand, load_study, parse_only, run_study
-from testbed.study_report import table_markdown
-from testbed.world import PhysicsDivergence
+from testbed.app import study as st
+from testbed.app.study import StudyRun, expand, load_study, parse_only, run_study
+from testbed.app.study_report import table_markdown
+from testbed.core.config import ConfigError
+from testbed.world.physics import PhysicsDivergence
 
 ROOT = Path(__file__).resolve().parents[2]
 # Tiny, fast trials (about 0.4 s each): 6 x 6 m, 2 robots, low budget, a few obstacles.
@@ -190,7 +190,7 @@ def test_table_statistics_match_scipy(tmp_path):
 
 
 def test_failed_trial_is_recorded_and_the_study_goes_on(tmp_path, monkeypatch):
-    from testbed import trial as trial_mod
+    from testbed.app import trial as trial_mod
 
     path = write_study(tmp_path, 'predictor = ["npe", "oracle"]\nseed = [0, 1]')
     study = load_study(path)
@@ -224,7 +224,7 @@ def test_killed_study_keeps_finished_trials_and_resumes(tmp_path):
     path = write_study(tmp_path, 'predictor = ["npe", "oracle"]\nseed = [0, 1, 2, 3]')
     out = tmp_path / "out"
     folder = out / "tiny"
-    cmd = [sys.executable, "-m", "testbed.cli", "study", str(path), "--out", str(out),
+    cmd = [sys.executable, "-m", "testbed.app.cli", "study", str(path), "--out", str(out),
            "--workers", "2", "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
@@ -273,7 +273,7 @@ def test_ray_tasks_give_the_same_results_as_local_workers(tmp_path):
 
 
 def test_a_recorded_trial_gives_the_map_sequence_figure(tmp_path):
-    from testbed.rrd import latest_at, read_image_series
+    from testbed.app.rrd import latest_at, read_image_series
 
     base = BASE.replace("record = false", "record = true") + "robots = 2\n"
     path = write_study(tmp_path, 'predictor = ["oracle"]\nseed = [0]', base=base)

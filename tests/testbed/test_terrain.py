@@ -3,9 +3,9 @@ import pytest
 import trimesh
 from scipy import ndimage
 
-from testbed.config import ConfigError, from_dict
-from testbed.obstacles import ObstacleConfig
-from testbed.terrain import TerrainConfig, diamond_square, generate_terrain
+from testbed.core.config import ConfigError, from_dict
+from testbed.world.obstacles import ObstacleConfig
+from testbed.world.terrain import TerrainConfig, diamond_square, generate_terrain
 
 
 @pytest.mark.parametrize("size", [(15.0, 15.0), (30.0, 30.0), (45.0, 15.0)])

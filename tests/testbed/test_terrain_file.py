@@ -4,12 +4,12 @@ import cv2
 import numpy as np
 import pytest
 
-from testbed.config import ConfigError
-from testbed.obstacles import rasterize
-from testbed.terrain import TerrainConfig, generate_terrain
-from testbed.terrain_file import mask_rectangles, obstacles_from_mask
-from testbed.trial import Trial
-from testbed.worlds import trial_config
+from testbed.app.trial import Trial
+from testbed.app.worlds import trial_config
+from testbed.core.config import ConfigError
+from testbed.world.obstacles import rasterize
+from testbed.world.terrain import TerrainConfig, generate_terrain
+from testbed.world.terrain_file import mask_rectangles, obstacles_from_mask
 
 
 def _world(rows: int = 48, cols: int = 64, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

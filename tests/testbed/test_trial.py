@@ -4,11 +4,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbed.cli import main
-from testbed.config import ConfigError, from_dict
-from testbed.rrd import read_entity_paths, read_scalar_series
-from testbed.terrain import TerrainConfig
-from testbed.trial import Trial, TrialConfig, budget_for
+from testbed.app.cli import main
+from testbed.app.rrd import read_entity_paths, read_scalar_series
+from testbed.app.trial import Trial, TrialConfig, budget_for
+from testbed.core.config import ConfigError, from_dict
+from testbed.world.terrain import TerrainConfig
 
 SMALL = TerrainConfig(size=(8.0, 8.0))
 
@@ -81,7 +81,7 @@ def test_same_seed_same_trial(tmp_path):
 def test_oracle_covers_at_least_as_much_as_npe_on_average(tmp_path):
     # In the garden world knowing the map pays (issue 9: 39 vs 33 % on these seeds); in the
     # sparse one the two are within noise of each other.
-    from testbed.worlds import trial_config
+    from testbed.app.worlds import trial_config
 
     cov = {}
     for pred in ("npe", "oracle"):

@@ -2,10 +2,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from testbed.config import ConfigError
-from testbed.starts import start_poses
-from testbed.terrain import TerrainConfig, generate_terrain
-from testbed.world import PhysicsDivergence, World, WorldConfig
+from testbed.core.config import ConfigError
+from testbed.world.physics import PhysicsDivergence, World, WorldConfig
+from testbed.world.starts import start_poses
+from testbed.world.terrain import TerrainConfig, generate_terrain
 
 from .helpers import hand_terrain
 

@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from testbed.config import ConfigError
-from testbed.starts import LAYOUTS, start_poses
-from testbed.terrain import generate_terrain
-from testbed.trial import Trial
-from testbed.worlds import load_world, trial_config, world_names
+from testbed.app.trial import Trial
+from testbed.app.worlds import load_world, trial_config, world_names
+from testbed.core.config import ConfigError
+from testbed.world.starts import LAYOUTS, start_poses
+from testbed.world.terrain import generate_terrain
 
 GARDENS = ("garden", "dense-garden", "hilly-garden")
 

@@ -9,7 +9,7 @@ import pytest
 
 from predictor.data import PRESETS, DataPreset, get_preset
 from predictor.data.cli import add_data_commands, main
-from testbed.config import ConfigError, from_dict, to_dict
+from testbed.core.config import ConfigError, from_dict, to_dict
 from tests.predictor.data.conftest import TINY
 
 

@@ -1,0 +1,75 @@
+"""MCAP recording of every message the bridge publishes or receives, in ROS 2 encoding.
+
+The file follows the MCAP ``ros2`` profile as rosbag2 writes it: one schema per message type
+(encoding ``ros2msg``, the concatenated ``.msg`` definition), one channel per topic and type
+(message encoding ``cdr``), each record the exact CDR bytes that crossed the wire. Log time
+is simulation time (ns), so a replay lines up with ``/clock``; publish time is the
+attachment's wall-clock source timestamp (ns since the Unix epoch).
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+from testbed.app.bridge import messages
+
+
+class McapLog:
+    """A thread-safe MCAP writer; `write` may be called from Zenoh callback threads."""
+
+    def __init__(self, path: Path) -> None:
+        from mcap.writer import Writer
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self._writer = Writer(self._file)
+        self._writer.start(profile="ros2", library="fourcnet-bridge")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[tuple[str, str], int] = {}
+        self._sequence: dict[int, int] = {}
+        self._lock = threading.Lock()
+        self.counts: dict[str, int] = {}
+        """Messages written per topic."""
+        self.closed = False
+
+    def _channel(self, topic: str, ros_type: str) -> int:
+        key = (topic, ros_type)
+        if key not in self._channels:
+            if ros_type not in self._schemas:
+                self._schemas[ros_type] = self._writer.register_schema(
+                    name=ros_type, encoding="ros2msg", data=messages.msgdef(ros_type).encode()
+                )
+            self._channels[key] = self._writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=self._schemas[ros_type]
+            )
+        return self._channels[key]
+
+    def write(
+        self, topic: str, ros_type: str, data: bytes, log_time_ns: int, publish_time_ns: int
+    ) -> None:
+        """Append one CDR message of ``ros_type`` on ``topic`` (no-op once closed)."""
+        with self._lock:
+            if self.closed:
+                return
+            cid = self._channel(topic, ros_type)
+            seq = self._sequence.get(cid, 0) + 1
+            self._sequence[cid] = seq
+            self._writer.add_message(
+                channel_id=cid,
+                log_time=int(log_time_ns),
+                data=bytes(data),
+                publish_time=int(publish_time_ns),
+                sequence=seq,
+            )
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def close(self) -> None:
+        """Write the summary and close the file (idempotent)."""
+        with self._lock:
+            if self.closed:
+                return
+            self.closed = True
+            self._writer.finish()
+            self._file.close()

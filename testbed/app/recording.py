@@ -1,0 +1,576 @@
+"""Rerun logging of one trial: world, robots, per-robot maps, scalars and events.
+
+The recorder only observes: nothing it does feeds back into the simulation. It writes one
+``.rrd`` file per trial (and/or streams to a viewer) through a dedicated
+``rr.RecordingStream``, never rerun's global stream, so parallel trials in one process never
+share a recording.
+
+Entity layout (world frame metres, DESIGN.md's map contract):
+
+- ``world/terrain``: terrain heights as a ``GridMap`` (colormapped image placed in the world
+  plane z = 0, lower-left corner at the grid origin); ``world/obstacles``: obstacle cells as
+  boxes; ``world/ground_truth``: the map image as a 2-D image (north up).
+- ``world/robots/<name>/{pose,scan,path,goal,trail}``: pose transform with a box and heading
+  arrow, LiDAR hits, planned path, frontier goal, driven trajectory.
+- ``robots/<name>/{observed,predicted,confidence,trajectories}``: 2-D map images in cell
+  coordinates, flipped so north is up; ``robots/<name>/{energy_used,energy_left,distance}``.
+- ``team/{coverage,sweep_limit,efficiency,overlap}`` (percent), ``team/energy_used`` (Eq. 1
+  units) and ``events`` (text log).
+
+Timelines: ``tick`` (control ticks, sequence) and ``sim_time`` (simulated seconds, duration).
+"""
+
+from __future__ import annotations
+
+import threading
+import warnings
+from datetime import timedelta
+from pathlib import Path
+from types import TracebackType
+
+import cv2
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from testbed.core.maps import OBSTACLE_HEIGHT, GridMap
+
+DEFAULT_VIEWER_PORT = 9876  # gRPC port of a viewer spawned by the recorder
+JACKAL_HALF_SIZE = (0.254, 0.215, 0.125)  # m, half of the Jackal's 508 x 430 x 250 mm body
+HEADING_ARROW = 0.45  # m, length of the heading arrow drawn from the robot centre
+MAX_SCAN_POINTS = 180  # LiDAR hits kept per logged scan (even stride); bounds file size
+MAX_LINE_POINTS = 1000  # vertices kept per logged path / trail (even stride, last kept)
+LINE_LIFT = 0.05  # m, paths and trails are drawn this far above the terrain
+LINE_RADII = {"path": 0.03, "trail": 0.015}  # m, drawn line half-widths
+OBSERVED_FLOOR = 40  # uint8 code of an observed cell of value 0; code 0 = unobserved
+MAP_KINDS = ("observed", "predicted", "confidence", "trajectories")
+SCALAR_KINDS = ("energy_used", "energy_left", "distance")
+ROBOT_COLORS = (  # RGB per robot index, cycled
+    (230, 97, 1),
+    (31, 120, 180),
+    (51, 160, 44),
+    (227, 26, 28),
+    (106, 61, 154),
+    (177, 89, 40),
+)
+PNG_KINDS = ("predicted", "confidence")  # maps stored PNG-compressed (lossless) in the .rrd
+# Rerun compresses chunk by chunk and pays ~1 KB per chunk, so few big chunks make small files
+# (a 300 s trial at rerun's default 0.2 s wall-clock flush was 3x larger). A live viewer gets
+# a 1 s flush so it lags the simulation by about a second at most.
+FILE_BATCHER = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=10), flush_num_bytes=4 << 20)
+LIVE_BATCHER = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_bytes=4 << 20)
+
+
+def robot_color(index: int) -> tuple[int, int, int]:
+    """Return the RGB colour (0-255) used for robot number ``index`` in every view."""
+    return ROBOT_COLORS[index % len(ROBOT_COLORS)]
+
+
+def to_u8(image: np.ndarray, levels: int = 256) -> np.ndarray:
+    """Return a ``[0, 1]`` float image as uint8 ``255 * v``, clipped, on ``levels`` even steps.
+
+    ``levels=256`` is plain 8-bit rounding; fewer levels band smooth maps but PNG-compress
+    them several times smaller.
+    """
+    v = np.clip(np.asarray(image, dtype=np.float32), 0.0, 1.0)
+    if levels < 256:
+        v = np.round(v * (levels - 1)) / (levels - 1)
+    return np.round(v * 255).astype(np.uint8)
+
+
+def north_up(image: np.ndarray) -> np.ndarray:
+    """Return a grid-indexed image (row 0 = south) flipped so row 0 is north, as viewers draw."""
+    return np.ascontiguousarray(np.flipud(image))
+
+
+def observed_codes(observed: np.ndarray, observed_mask: np.ndarray) -> np.ndarray:
+    """Return the uint8 observed-map image: 0 where unobserved, else ``40 + 215 * value``.
+
+    The floor of 40 keeps observed flat ground (value 0) visibly grey instead of as black as
+    the unobserved cells; obstacles (value 1) stay white.
+    """
+    span = 255 - OBSERVED_FLOOR
+    value = np.clip(np.asarray(observed, dtype=np.float32), 0.0, 1.0)
+    codes = np.round(OBSERVED_FLOOR + span * value).astype(np.uint8)
+    codes[~np.asarray(observed_mask, dtype=bool)] = 0
+    return codes
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """Return a uint8 grayscale ``[H, W]`` image as lossless PNG bytes (OpenCV's encoder)."""
+    img = np.ascontiguousarray(image, dtype=np.uint8)
+    if img.ndim != 2:
+        raise ValueError(f"encode_png wants a 2-D uint8 image, got shape {img.shape}")
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    if not ok:
+        raise RuntimeError("OpenCV failed to encode a PNG")
+    return buf.tobytes()
+
+
+def obstacle_boxes(grid: GridMap) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(centers, half_sizes)`` in metres of boxes covering the obstacle cells.
+
+    Each box is one horizontal run of obstacle cells within a row, from z = 0 to the
+    obstacle height, so a map needs far fewer boxes than it has obstacle cells.
+    """
+    occ = np.asarray(grid.obstacles, dtype=bool)
+    padded = np.pad(occ, ((0, 0), (1, 1))).astype(np.int8)
+    edges = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(edges == 1)
+    _, stops = np.nonzero(edges == -1)  # same row-major order as the starts
+    res = grid.resolution
+    cx = grid.origin[0] + (starts + stops) * 0.5 * res
+    cy = grid.origin[1] + (rows + 0.5) * res
+    centers = np.stack([cx, cy, np.full_like(cx, OBSTACLE_HEIGHT / 2)], axis=-1)
+    half = np.stack(
+        [
+            (stops - starts) * 0.5 * res,
+            np.full_like(cx, res / 2),
+            np.full_like(cx, OBSTACLE_HEIGHT / 2),
+        ],
+        axis=-1,
+    )
+    return centers.astype(np.float32), half.astype(np.float32)
+
+
+def decimate(points: np.ndarray, max_points: int, *, keep_last: bool = False) -> np.ndarray:
+    """Return at most ``max_points`` rows of ``points`` at an even stride (optionally the last)."""
+    n = len(points)
+    if n <= max_points:
+        return points
+    step = int(np.ceil(n / max_points))
+    out = points[::step]
+    if keep_last and (n - 1) % step:
+        out = np.concatenate([out[: max_points - 1], points[-1:]])
+    return out
+
+
+def default_blueprint(robot_names: list[str]) -> rrb.Blueprint:
+    """Return the layout sent with every recording.
+
+    Left: the 3-D world view and the ground truth over energy / distance / coverage plots.
+    Right: one row per robot of its observed, predicted, confidence and trajectory maps.
+    """
+    world = rrb.Spatial3DView(
+        name="world",
+        origin="/world",
+        contents=["+ /world/**", "- /world/ground_truth"],
+    )
+    truth = rrb.Spatial2DView(name="ground truth", origin="/world/ground_truth")
+    energy = rrb.TimeSeriesView(
+        name="energy",
+        origin="/",
+        contents=[
+            f"+ /robots/{n}/{k}" for n in robot_names for k in ("energy_used", "energy_left")
+        ],
+    )
+    distance = rrb.TimeSeriesView(
+        name="distance (m)",
+        origin="/",
+        contents=[f"+ /robots/{n}/distance" for n in robot_names],
+    )
+    coverage = rrb.TimeSeriesView(
+        name="coverage (%)",
+        origin="/team",
+        contents=[f"+ /team/{k}" for k in ("coverage", "sweep_limit", "efficiency", "overlap")],
+    )
+    maps = rrb.Grid(
+        *[
+            rrb.Spatial2DView(name=f"{n} {k}", origin=f"/robots/{n}/{k}")
+            for n in robot_names
+            for k in MAP_KINDS
+        ],
+        grid_columns=len(MAP_KINDS),
+    )
+    left = rrb.Vertical(
+        rrb.Horizontal(world, truth, column_shares=[3, 1]),
+        rrb.Horizontal(rrb.Tabs(energy, distance), coverage),
+        rrb.TextLogView(name="events", origin="/events"),
+        row_shares=[4, 2, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(left, maps, column_shares=[3, 2]),
+        rrb.TimePanel(timeline="sim_time"),
+        collapse_panels=True,
+    )
+
+
+def _rerun_executable() -> str | None:
+    """Return the path of the ``rerun`` binary shipped in the rerun-sdk wheel, if present."""
+    try:
+        import rerun_cli
+    except ImportError:
+        return None
+    exe = Path(rerun_cli.__file__).parent / "rerun"
+    return str(exe) if exe.exists() else None
+
+
+class TrialRecorder:
+    """Writes one trial's rerun recording (.rrd) and/or streams it to a viewer.
+
+    path: the ``.rrd`` file to write (parents are created), or None for viewer-only.
+    recording_id: unique per trial, e.g. ``f"{study}/{trial_id}/{seed}"``.
+    robot_names: every robot, in team order (fixes colours and the blueprint's map grid).
+    spawn_viewer: also spawn a native viewer and stream to it (file and viewer at once).
+    connect_url: also stream to a running viewer at this gRPC url
+    (``rerun+http://127.0.0.1:9876/proxy``).
+    map_levels: grey levels (2-256) kept in logged predicted and confidence images; 256 is
+    lossless 8-bit. These two maps dominate a recording's size (about 10 + 5 KB per robot per
+    prediction at 150 x 150, PNG); 32 levels roughly halves that, 16 cuts it about 2.5x.
+    detail_period: sim seconds between logged scans, and between logged paths, trails and
+    goals, of one robot; 0 logs every call. Poses are logged on every call. A scan in between
+    is dropped; a newer path / trail / goal is held and drawn once the period has passed (by
+    a later call or `close`), so passing them every tick is cheap and nothing is lost.
+    Unchanged paths, goals and maps are not logged again.
+
+    Time is set with `set_time` and stamped on every later log call, from any thread.
+    """
+
+    def __init__(
+        self,
+        path: Path | None,
+        recording_id: str,
+        robot_names: list[str],
+        *,
+        application_id: str = "fourcnet",
+        spawn_viewer: bool = False,
+        connect_url: str | None = None,
+        map_levels: int = 256,
+        detail_period: float = 1.0,
+    ) -> None:
+        if not 2 <= map_levels <= 256:
+            raise ValueError(f"TrialRecorder.map_levels must be in [2, 256], got {map_levels}")
+        if path is None and not spawn_viewer and connect_url is None:
+            raise ValueError(
+                "TrialRecorder needs somewhere to write: pass a path (.rrd), spawn_viewer=True "
+                "or connect_url"
+            )
+        self.path = None if path is None else Path(path)
+        self.recording_id = recording_id
+        self.robot_names = list(robot_names)
+        self._colors = {n: robot_color(i) for i, n in enumerate(self.robot_names)}
+        self._grid: GridMap | None = None
+        self._tick: int | None = None
+        self._sim_time: float | None = None
+        self._last: dict[tuple[str, str], np.ndarray] = {}  # (robot, kind) -> last logged
+        self._last_detail: dict[tuple[str, str], float] = {}  # (robot, kind) -> sim_time s
+        self._pending: dict[tuple[str, str], np.ndarray] = {}  # drawn once the period passes
+        self._pose_z: dict[str, float] = {}  # m, last pose height per robot
+        self._body_logged: set[str] = set()
+        self._lock = threading.Lock()
+        self._closed = False
+        self.map_levels = int(map_levels)
+        self.detail_period = float(detail_period)
+
+        live = spawn_viewer or connect_url is not None
+        self._rec = rr.RecordingStream(
+            application_id,
+            recording_id=recording_id,
+            batcher_config=LIVE_BATCHER if live else FILE_BATCHER,
+        )
+        sinks: list[rr.FileSink | rr.GrpcSink] = []
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(self.path))
+        urls: list[str] = []
+        if spawn_viewer:
+            rr.spawn(
+                port=DEFAULT_VIEWER_PORT,
+                connect=False,
+                hide_welcome_screen=True,
+                executable_path=_rerun_executable(),
+                recording=self._rec,  # without it rerun checks the (absent) global stream
+            )
+            urls.append(f"rerun+http://127.0.0.1:{DEFAULT_VIEWER_PORT}/proxy")
+        if connect_url is not None and connect_url not in urls:
+            urls.append(connect_url)
+        sinks.extend(rr.GrpcSink(u) for u in urls)
+        blueprint = default_blueprint(self.robot_names)
+        self._rec.set_sinks(*sinks)
+        # One blueprint store, made active so the layout wins over a viewer's remembered one.
+        self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        self._rec.send_recording_name(recording_id)
+        self._log_static_styles()
+
+    # -- lifecycle -------------------------------------------------------------------------
+
+    def __enter__(self) -> TrialRecorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Flush everything logged and close the file (footer written) and viewer links.
+
+        A viewer that cannot be reached only warns: logging must never fail a trial.
+        """
+        with self._lock:
+            if self._closed:
+                return
+            for name in self.robot_names:  # held-back paths / trails / goals go out last
+                self._flush_pending(name, force=True)
+            self._closed = True
+        try:
+            self._rec.flush()
+        except RuntimeError as err:  # rerun raises when a gRPC sink never connected
+            where = f"; {self.path} is still written" if self.path is not None else ""
+            warnings.warn(
+                f"rerun viewer link of {self.recording_id!r} failed: {err}{where}",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        self._rec.disconnect()
+
+    # -- time ------------------------------------------------------------------------------
+
+    def set_time(self, tick: int, sim_time: float) -> None:
+        """Set the time of later logs: ``tick`` (control tick) and ``sim_time`` (seconds)."""
+        self._tick = int(tick)
+        self._sim_time = float(sim_time)
+
+    def _log(self, entity: str, *archetypes: rr.AsComponents, static: bool = False) -> None:
+        if self._closed:
+            raise RuntimeError(
+                f"TrialRecorder {self.recording_id!r} is closed; cannot log {entity}"
+            )
+        if not static and self._tick is not None:
+            # Timeline state is thread-local in rerun: stamp it here so any thread may log.
+            self._rec.set_time("tick", sequence=self._tick)
+            self._rec.set_time("sim_time", duration=self._sim_time)
+        self._rec.log(entity, *archetypes, static=static)
+
+    # -- world -----------------------------------------------------------------------------
+
+    def log_world(self, grid: GridMap) -> None:
+        """Log the static world: terrain, obstacles and the ground-truth map image.
+
+        ``world/terrain`` is a rerun GridMap: heights as uint8 ``255 * z / z_max`` with the
+        viridis colormap, one texel per cell, lower-left corner at the grid origin, z = 0.
+        """
+        self._grid = grid
+        heights = to_u8(np.asarray(grid.heights, dtype=np.float32) / grid.z_max)
+        rows, cols = grid.shape
+        self._log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._log(
+            "world/terrain",
+            rr.GridMap(
+                # The GridMap texture's first row is drawn at the top (north): flip.
+                data=north_up(heights).tobytes(),
+                format=rr.components.ImageFormat(
+                    width=cols, height=rows, color_model="L", channel_datatype="U8"
+                ),
+                cell_size=grid.resolution,
+                translation=[grid.origin[0], grid.origin[1], 0.0],
+                colormap=rr.components.Colormap.Viridis,
+            ),
+            static=True,
+        )
+        centers, half_sizes = obstacle_boxes(grid)
+        self._log(
+            "world/obstacles",
+            rr.Boxes3D(
+                centers=centers,
+                half_sizes=half_sizes,
+                colors=(200, 200, 200),
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+        self._log("world/ground_truth", rr.Image(north_up(to_u8(grid.image()))), static=True)
+
+    # -- robots ----------------------------------------------------------------------------
+
+    def _check_robot(self, name: str) -> None:
+        if name not in self._colors:
+            raise KeyError(
+                f"unknown robot {name!r}; TrialRecorder was built for {self.robot_names}"
+            )
+
+    def _lift(self, xy: np.ndarray, fallback_z: float) -> np.ndarray:
+        """Return ``[N, 3]`` points: terrain height + LINE_LIFT, or ``fallback_z`` without a map."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if self._grid is not None:
+            z = self._grid.height_at(xy) + LINE_LIFT
+        else:
+            z = np.full(len(xy), fallback_z)
+        return np.column_stack([xy, z]).astype(np.float32)
+
+    def log_robot(
+        self,
+        name: str,
+        *,
+        pose: tuple[float, float, float, float],
+        scan_xy: np.ndarray | None = None,
+        path_xy: np.ndarray | None = None,
+        goal_xy: tuple[float, float] | None = None,
+        trail_xy: np.ndarray | None = None,
+    ) -> None:
+        """Log one robot's state at the current time.
+
+        pose: ``(x, y, z, yaw)`` in metres and radians (yaw about +z, 0 = east).
+        scan_xy: ``[N, 2]`` world points (m) of LiDAR hits, drawn at the pose height, at most
+        MAX_SCAN_POINTS of them. path_xy: planned path ``[N, 2]`` (m). goal_xy: goal (m).
+        trail_xy: the driven trajectory ``[N, 2]`` (m). All four are rate-limited by
+        ``detail_period`` (see the class). Paths, trails and goals are drawn just above the
+        terrain once `log_world` has been called. None leaves an entity as last logged; an
+        empty array clears it.
+        """
+        self._check_robot(name)
+        base = f"world/robots/{name}"
+        color = self._colors[name]
+        x, y, z, yaw = (float(v) for v in pose)
+        if name not in self._body_logged:
+            self._body_logged.add(name)
+            self._log(
+                f"{base}/pose",
+                rr.Boxes3D(half_sizes=[JACKAL_HALF_SIZE], colors=[color], labels=[name]),
+                static=True,
+            )
+            self._log(
+                f"{base}/pose/heading",
+                rr.Arrows3D(vectors=[[HEADING_ARROW, 0.0, 0.0]], colors=[color], radii=0.02),
+                static=True,
+            )
+        self._log(
+            f"{base}/pose",
+            rr.Transform3D(
+                translation=[x, y, z],
+                rotation=rr.RotationAxisAngle(axis=[0.0, 0.0, 1.0], radians=yaw),
+            ),
+        )
+        if scan_xy is not None:
+            pts = decimate(np.asarray(scan_xy, dtype=np.float32).reshape(-1, 2), MAX_SCAN_POINTS)
+            if len(pts) == 0:
+                self._log(f"{base}/scan", rr.Clear(recursive=False))
+            elif self._due(name, "scan"):
+                xyz = np.column_stack([pts, np.full(len(pts), z, dtype=np.float32)])
+                self._log(f"{base}/scan", rr.Points3D(xyz, colors=color, radii=0.02))
+        self._pose_z[name] = z
+        for kind, value in (("path", path_xy), ("trail", trail_xy), ("goal", goal_xy)):
+            if value is None:
+                continue
+            pts = np.asarray(value, dtype=np.float64).reshape(-1, 2)
+            if self._changed(name, kind, pts):
+                self._pending[(name, kind)] = pts
+        self._flush_pending(name)
+
+    def _flush_pending(self, name: str, *, force: bool = False) -> None:
+        """Draw the robot's pending path / trail / goal whose ``detail_period`` has passed.
+
+        A pending value is the newest one offered; one held back by the period is drawn by a
+        later call (every pose update is one), or by `close`, so none is lost.
+        """
+        base = f"world/robots/{name}"
+        color = self._colors[name]
+        z = self._pose_z.get(name, 0.0)
+        for kind in ("path", "trail", "goal"):
+            pts = self._pending.get((name, kind))
+            if pts is None or not (force or self._due(name, kind)):
+                continue
+            del self._pending[(name, kind)]
+            if len(pts) < (1 if kind == "goal" else 2):
+                self._log(f"{base}/{kind}", rr.Clear(recursive=False))
+            elif kind == "goal":
+                self._log(f"{base}/goal", rr.Points3D(self._lift(pts, z), colors=color, radii=0.12))
+            else:
+                pts = decimate(pts, MAX_LINE_POINTS, keep_last=True)
+                self._log(
+                    f"{base}/{kind}",
+                    rr.LineStrips3D([self._lift(pts, z)], colors=color, radii=LINE_RADII[kind]),
+                )
+
+    def _due(self, name: str, kind: str) -> bool:
+        """Return whether ``detail_period`` sim seconds have passed since ``kind`` was logged."""
+        if self._sim_time is None or self.detail_period <= 0:
+            return True
+        last = self._last_detail.get((name, kind))
+        if last is not None and self._sim_time - last < self.detail_period - 1e-9:
+            return False
+        self._last_detail[(name, kind)] = self._sim_time
+        return True
+
+    def _changed(self, name: str, kind: str, value: np.ndarray) -> bool:
+        """Return whether ``value`` differs from the last one logged as ``kind`` (and store it)."""
+        last = self._last.get((name, kind))
+        if last is not None and last.shape == value.shape and np.array_equal(last, value):
+            return False
+        self._last[(name, kind)] = value.copy()
+        return True
+
+    # -- maps ------------------------------------------------------------------------------
+
+    def log_maps(
+        self,
+        name: str,
+        *,
+        observed: np.ndarray,
+        observed_mask: np.ndarray,
+        predicted: np.ndarray | None = None,
+        confidence: np.ndarray | None = None,
+        trajectories: np.ndarray | None = None,
+    ) -> None:
+        """Log one robot's maps as uint8 grayscale images, flipped so north is up.
+
+        Inputs are ``[rows, cols]`` grids with row 0 = south (DESIGN.md); the logged images
+        have row 0 = north, so the viewer shows x east, y north. observed: map image in
+        ``[0, 1]``, logged as `observed_codes` (0 = unobserved, black). predicted: map image in
+        ``[0, 1]``. confidence: ``[0, 1]``, white = certain. trajectories: binary image.
+        An image identical to the last one logged for that robot is skipped (latest-at
+        semantics keep showing it), which keeps recordings small.
+        """
+        self._check_robot(name)
+        images = {"observed": observed_codes(observed, observed_mask)}
+        if predicted is not None:
+            images["predicted"] = to_u8(predicted, self.map_levels)
+        if confidence is not None:
+            images["confidence"] = to_u8(confidence, self.map_levels)
+        if trajectories is not None:
+            images["trajectories"] = np.where(np.asarray(trajectories) > 0, 255, 0).astype(np.uint8)
+        for kind, img in images.items():
+            if not self._changed(name, kind, img):
+                continue
+            if kind in PNG_KINDS:
+                image = rr.EncodedImage(contents=encode_png(north_up(img)), media_type="image/png")
+            else:
+                image = rr.Image(north_up(img))
+            self._log(f"robots/{name}/{kind}", image)
+
+    # -- scalars and events ----------------------------------------------------------------
+
+    def _log_static_styles(self) -> None:
+        for robot in self.robot_names:
+            for kind in SCALAR_KINDS:
+                self._log(
+                    f"robots/{robot}/{kind}",
+                    rr.SeriesLines(colors=[self._colors[robot]], names=[f"{robot} {kind}"]),
+                    static=True,
+                )
+        self._log("team/coverage", rr.SeriesLines(names=["team coverage"]), static=True)
+
+    def log_scalars(
+        self, name: str, *, energy_used: float, energy_left: float, distance: float
+    ) -> None:
+        """Log one robot's energy used and left (energy meter units, Eq. 1) and distance (m)."""
+        self._check_robot(name)
+        for kind, value in zip(SCALAR_KINDS, (energy_used, energy_left, distance), strict=True):
+            self._log(f"robots/{name}/{kind}", rr.Scalars(float(value)))
+
+    def log_team(self, *, coverage: float, **extra: float) -> None:
+        """Log the team's explored area ``coverage`` (% of the map) and named team scalars.
+
+        `extra` are logged as ``team/<name>`` (the trial logs sweep_limit and efficiency in %,
+        overlap in % of the map, energy_used in Eq. 1 units).
+        """
+        self._log("team/coverage", rr.Scalars(float(coverage)))
+        for name, value in extra.items():
+            self._log(f"team/{name}", rr.Scalars(float(value)))
+
+    def log_event(self, text: str, level: str = "INFO") -> None:
+        """Log a text event at ``events`` (level: TRACE, DEBUG, INFO, WARN, ERROR, CRITICAL)."""
+        self._log("events", rr.TextLog(text, level=level.upper()))

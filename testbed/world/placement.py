@@ -1,0 +1,325 @@
+"""Obstacle placement: random sequential placement up to a requested share of the world area.
+
+A draw picks a kind, a reference point and a shape (`testbed.world.obstacles.MAKERS`). A gapped
+draw must keep ``min_gap`` from every obstacle; a joined draw (probability
+``ObstacleConfig.join``) must overlap exactly one group of obstacles and keep ``min_gap``
+from all others, so groups stay ``min_gap`` apart and the corridors between them stay open.
+Rasters make most refusals cheap; exact polygon distances settle the rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from testbed.core.config import ConfigError
+from testbed.world.obstacles import MAKERS, Obstacle, ObstacleConfig, footprint
+
+FRACTION_TOLERANCE = 0.005  # share of the area (0.5 percentage points) placement may miss by,
+# or one obstacle's area (the mean of those placed) where that is more (small worlds)
+OVERSHOOT_TRIES = 100  # fitting draws refused for overshooting before one may overshoot
+SETTLE_TRIES = 200  # refused draws after which a share within tolerance below target is kept
+POCKET_SLACK = 0.25  # m^2 of passable space a join may cut off (slivers between lobes)
+SEVERAL = -1  # `near_group` value of a cell near two or more groups
+
+
+def place_obstacles(
+    cfg: ObstacleConfig,
+    extent: tuple[float, float],
+    rng: np.random.Generator,
+    heights: np.ndarray,
+    resolution: float,
+) -> list[Obstacle]:
+    """Return obstacles whose footprint covers ``cfg.fraction`` of the ``heights`` grid.
+
+    In phases: with ``cfg.shares`` one phase per kind in the listed order, each up to its
+    cumulative share of the target (a phase that stops fitting after ``cfg.attempts`` draws
+    leaves the rest to later ones); without, one phase drawing kinds uniformly. The last
+    phase stops at the target, or within the tolerance below it once SETTLE_TRIES draws in a
+    row fail, and refuses draws overshooting by more than the tolerance (until OVERSHOOT_TRIES
+    such refusals). The tolerance is FRACTION_TOLERANCE of the area or the mean area of the
+    obstacles placed, whichever is more, and at most half the target. If placement stops
+    fitting further below, ConfigError says what share it reached and what to change.
+    """
+    rows, cols = heights.shape
+    n_cells = rows * cols
+    target = cfg.fraction * n_cells
+    if cfg.shares:
+        cum = np.cumsum(cfg.shares) / sum(cfg.shares) * target
+        phases = [((k,), float(t)) for k, t in zip(cfg.kinds, cum, strict=True)]
+    else:
+        phases = [(cfg.kinds, target)]
+    placer = _Placer(cfg, extent, heights, resolution)
+    for i, (kinds, goal) in enumerate(phases):
+        last = i == len(phases) - 1
+        misses = over = 0
+        while placer.covered < goal:
+            tol = min(max(FRACTION_TOLERANCE * n_cells, placer.mean_area), 0.5 * target)
+            if last and placer.covered >= target - tol:
+                # Within tolerance below the target: stop once the last gap is hard to fill.
+                if over >= SETTLE_TRIES or misses >= SETTLE_TRIES:
+                    break
+            if misses >= cfg.attempts or placer.free.size == placer.ring.size == 0:
+                if last:
+                    raise _shortfall(cfg, extent, placer)
+                break
+            misses += 1
+            kind = kinds[int(rng.integers(len(kinds)))] if len(kinds) > 1 else kinds[0]
+            # Joins grow the obstacles once no cell is left that is clear of all of them.
+            join = placer.ring.size > 0 and (placer.free.size == 0 or rng.uniform() < cfg.join)
+            cand = placer.candidate(kind, rng, join)
+            if cand is None:
+                continue
+            if placer.covered + cand.new > target + tol and (not last or over < OVERSHOOT_TRIES):
+                over += 1
+                continue
+            if placer.accept(cand):
+                misses = over = 0
+    return placer.placed
+
+
+def _shortfall(cfg: ObstacleConfig, extent: tuple[float, float], placer: _Placer) -> ConfigError:
+    reached = placer.covered / placer.occupied.size
+    return ConfigError(
+        f"ObstacleConfig.fraction = {cfg.fraction}: placement reached only {reached:.3f} "
+        f"({len(placer.placed)} obstacles) on the {extent[0]:g} x {extent[1]:g} m world before "
+        f"{cfg.attempts} draws in a row failed to fit; lower fraction to <= "
+        f"{np.floor(reached * 100) / 100:.2f}, lower min_gap (now {cfg.min_gap} m) or border "
+        f"(now {cfg.border} m), raise join (now {cfg.join}), or give small kinds (bush, trees) "
+        "a larger share"
+    )
+
+
+class _Candidate:
+    """A drawn shape that passed the raster checks: pieces, window mask, group, new cells."""
+
+    def __init__(
+        self, kind: str, pieces: list[np.ndarray], r0: int, c0: int, win: np.ndarray, group: int
+    ) -> None:
+        self.kind = kind
+        self.pieces = pieces
+        self.r0, self.c0, self.win = r0, c0, win
+        self.group = group  # the group it joins, 0 = a new group
+        self.new = 0
+
+
+class _Placer:
+    """Placement state: occupancy rasters, the obstacles and their groups.
+
+    ``near_group`` marks cells whose centre is nearer than ``min_gap`` to an obstacle cell's
+    centre with that cell's group (SEVERAL if near two). A draw covering such a cell of
+    another group is certainly too close (both centres lie inside the two footprints) and is
+    refused without polygon maths; survivors get exact polygon distances to the obstacles of
+    other groups whose bounding boxes come within ``min_gap``. With joins, ``blocked`` marks
+    cells nearer than ``min_gap / 2`` to an obstacle or the edge: the robots' passable space
+    is the rest, and a join may not split it (the free space between groups stays open).
+    """
+
+    def __init__(
+        self, cfg: ObstacleConfig, extent: tuple[float, float], heights: np.ndarray, res: float
+    ) -> None:
+        self.cfg = cfg
+        self.extent = np.asarray(extent, dtype=float)
+        self.heights = heights
+        self.res = res
+        rows, cols = shape = heights.shape
+        self.occupied = np.zeros(shape, dtype=bool)
+        self.group_of_cell = np.zeros(shape, dtype=np.int32)
+        self.near_group = np.zeros(shape, dtype=np.int32)
+        # With min_gap 0 the raster still keeps obstacles from covering each other's cells.
+        self.disc = _disc(cfg.min_gap / res) if cfg.min_gap > 0 else np.ones((1, 1), bool)
+        b = int(np.ceil(cfg.border / res))
+        self.inner = np.zeros(shape, dtype=bool)
+        self.inner[b : rows - b, b : cols - b] = True
+        self.placed: list[Obstacle] = []
+        self.groups: list[int] = []  # group id of each placed obstacle
+        self.box_lo = np.zeros((0, 2))
+        self.box_hi = np.zeros((0, 2))
+        self.covered = 0
+        self.mean_area = 0.0  # cells per placed obstacle
+        self.n_groups = 0
+        if cfg.join > 0:
+            self.half = _disc(cfg.min_gap / 2 / res) if cfg.min_gap > 0 else np.ones((1, 1), bool)
+            e = self.half.shape[0] // 2
+            self.blocked = np.ones(shape, dtype=bool)
+            self.blocked[e : rows - e, e : cols - e] = False
+            self.passable = int((~self.blocked).sum())
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """Recompute the cells reference points are drawn from (after each placement)."""
+        self.free = np.flatnonzero(self.inner & (self.near_group == 0))
+        # Joins start from cells near exactly one group, outside it.
+        self.ring = (
+            np.flatnonzero(self.inner & (self.near_group > 0) & ~self.occupied)
+            if self.cfg.join > 0
+            else np.zeros(0, dtype=np.int64)
+        )
+
+    def candidate(self, kind: str, rng: np.random.Generator, join: bool) -> _Candidate | None:
+        """Return a draw that passed the border and raster checks, or None if refused."""
+        cells = self.ring if join else self.free
+        r, c = divmod(int(cells[rng.integers(cells.size)]), self.occupied.shape[1])
+        centre = (np.array([c, r], dtype=float) + rng.uniform(0.0, 1.0, 2)) * self.res
+        pieces = MAKERS[kind](centre, rng)
+        if not pieces:
+            return None
+        pts = np.vstack(pieces)
+        if (pts.min(axis=0) < self.cfg.border).any() or (
+            pts.max(axis=0) > self.extent - self.cfg.border
+        ).any():
+            return None
+        r0, c0, win = footprint(pieces, self.occupied.shape, self.res)
+        wr, wc = slice(r0, r0 + win.shape[0]), slice(c0, c0 + win.shape[1])
+        hits = np.unique(self.near_group[wr, wc][win])
+        hits = hits[hits != 0]
+        group = 0
+        if join:
+            if hits.size != 1 or hits[0] == SEVERAL:
+                return None
+            group = int(hits[0])
+            # A join must overlap its group, not merely come close to it.
+            if not (self.group_of_cell[wr, wc][win] == group).any():
+                return None
+        elif hits.size:
+            return None
+        cand = _Candidate(kind, pieces, r0, c0, win, group)
+        cand.new = int((win & ~self.occupied[wr, wc]).sum())
+        return cand if cand.new else None
+
+    def accept(self, cand: _Candidate) -> bool:
+        """Place ``cand`` if its exact gaps and the passable space allow; return whether."""
+        gap = self.cfg.min_gap
+        pts = np.vstack(cand.pieces)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        close = np.flatnonzero(
+            np.all(self.box_hi >= lo - gap, axis=1) & np.all(self.box_lo <= hi + gap, axis=1)
+        )
+        others = [self.placed[i] for i in close if self.groups[i] != cand.group]
+        if not _gap_ok(cand.pieces, others, gap):
+            return False
+        if self.cfg.join > 0 and not self._keeps_passable(cand):
+            return False
+        group = cand.group or self.n_groups + 1
+        self.n_groups = max(self.n_groups, group)
+        shape = np.array(self.occupied.shape)
+        rc = np.clip(np.floor(pts[:, ::-1] / self.res).astype(int), 0, shape - 1)
+        rlo, rhi = rc.min(axis=0), rc.max(axis=0)
+        under = self.heights[rlo[0] : rhi[0] + 1, rlo[1] : rhi[1] + 1]
+        self.placed.append(
+            Obstacle(
+                kind=cand.kind,
+                pieces=tuple(cand.pieces),
+                z_bottom=float(under.min()) - 0.05,
+                z_top=float(under.max()) + self.cfg.height,
+            )
+        )
+        self.groups.append(group)
+        self.box_lo = np.vstack([self.box_lo, lo])
+        self.box_hi = np.vstack([self.box_hi, hi])
+        win = cand.win
+        wr, wc = slice(cand.r0, cand.r0 + win.shape[0]), slice(cand.c0, cand.c0 + win.shape[1])
+        self.occupied[wr, wc] |= win
+        self.group_of_cell[wr, wc][win] = group
+        self.covered += cand.new
+        self.mean_area = self.covered / len(self.placed)
+        sl, grown = _grown(self.occupied.shape, win, cand.r0, cand.c0, self.disc)
+        ng = self.near_group[sl]
+        ng[grown & (ng == 0)] = group
+        ng[grown & (ng > 0) & (ng != group)] = SEVERAL
+        self._refresh()
+        return True
+
+    def _keeps_passable(self, cand: _Candidate) -> bool:
+        """Return whether ``cand`` leaves the passable space in one piece (and commit it)."""
+        sl, grown = _grown(self.occupied.shape, cand.win, cand.r0, cand.c0, self.half)
+        blocked = self.blocked.copy()
+        blocked[sl] |= grown
+        newly = int((grown & ~self.blocked[sl]).sum())
+        labels, n = ndimage.label(~blocked)
+        largest = int(np.bincount(labels.ravel())[1:].max()) if n else 0
+        # Everything passable before is still reachable, but for the cells the draw covers.
+        if largest < self.passable - newly - POCKET_SLACK / self.res**2:
+            return False
+        self.blocked = blocked
+        self.passable = largest
+        return True
+
+
+def _disc(radius_cells: float) -> np.ndarray:
+    """Return the bool disc of cell offsets whose centre distance is below ``radius_cells``."""
+    r = int(np.ceil(radius_cells))
+    d = np.arange(-r, r + 1)
+    return d[:, None] ** 2 + d[None, :] ** 2 < radius_cells**2
+
+
+def _grown(
+    shape: tuple[int, int], win: np.ndarray, r0: int, c0: int, disc: np.ndarray
+) -> tuple[tuple[slice, slice], np.ndarray]:
+    """Return ``(grid slices, mask)``: window ``win`` at ``(r0, c0)`` dilated by ``disc``."""
+    k = disc.shape[0] // 2
+    grown = ndimage.binary_dilation(np.pad(win, k), structure=disc)
+    rows, cols = shape
+    gr0, gc0 = r0 - k, c0 - k
+    rs, cs = max(gr0, 0), max(gc0, 0)
+    re, ce = min(gr0 + grown.shape[0], rows), min(gc0 + grown.shape[1], cols)
+    return (slice(rs, re), slice(cs, ce)), grown[rs - gr0 : re - gr0, cs - gc0 : ce - gc0]
+
+
+def _gap_ok(candidate: list[np.ndarray], others: list[Obstacle], min_gap: float) -> bool:
+    """Return True when the candidate's pieces keep ``min_gap`` from every obstacle of others."""
+    boxes = [(p.min(axis=0) - min_gap, p.max(axis=0) + min_gap) for p in candidate]
+    for ob in others:
+        for q in ob.pieces:
+            qlo, qhi = q.min(axis=0), q.max(axis=0)
+            for p, (lo, hi) in zip(candidate, boxes, strict=True):
+                if np.any(qhi < lo) or np.any(qlo > hi):
+                    continue
+                if _poly_distance(p, q) < min_gap:
+                    return False
+    return True
+
+
+def _poly_distance(p: np.ndarray, q: np.ndarray) -> float:
+    """Return the distance in metres between convex CCW polygons (0 if they overlap)."""
+    if _overlap(p, q):
+        return 0.0
+
+    # Vertex-to-edge distances both ways give the exact distance of disjoint convex polygons.
+    def vert_edge(a: np.ndarray, b: np.ndarray) -> float:
+        e0, e1 = b, np.roll(b, -1, axis=0)
+        d = e1 - e0
+        t = np.clip(
+            np.einsum("kij,ij->ki", a[:, None, :] - e0[None], d)
+            / np.einsum("ij,ij->i", d, d)[None],
+            0.0,
+            1.0,
+        )
+        proj = e0[None] + t[..., None] * d[None]
+        return float(np.min(np.linalg.norm(a[:, None, :] - proj, axis=-1)))
+
+    return min(vert_edge(p, q), vert_edge(q, p))
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the z of ``(a - o) x (b - o)`` over broadcast point arrays ``[..., 2]``."""
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+        b[..., 0] - o[..., 0]
+    )
+
+
+def _overlap(p: np.ndarray, q: np.ndarray) -> bool:
+    """Return whether convex CCW polygons share a point: a vertex inside, or crossing edges."""
+    pa, pb = p, np.roll(p, -1, axis=0)
+    qa, qb = q, np.roll(q, -1, axis=0)
+    # A vertex of one inside (or on) the other: left of (or on) every edge.
+    if (_cross(pa[:, None], pb[:, None], q[None]) >= 0).all(axis=0).any():
+        return True
+    if (_cross(qa[:, None], qb[:, None], p[None]) >= 0).all(axis=0).any():
+        return True
+    # Proper edge crossings: each edge's ends lie on opposite sides of the other edge.
+    d1 = _cross(pa[:, None], pb[:, None], qa[None])
+    d2 = _cross(pa[:, None], pb[:, None], qb[None])
+    d3 = _cross(qa[None], qb[None], pa[:, None])
+    d4 = _cross(qa[None], qb[None], pb[:, None])
+    return bool(((d1 * d2 < 0) & (d3 * d4 < 0)).any())
