@@ -24,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from predictor.data import MapDataset, generate, get_preset
+from predictor.data import MapDataset, generate
 from predictor.data.presets import DataPreset, format_bytes
 from predictor.data.samples import explore, map_context, other_robots
+from predictor.presets import get_preset
 from testbed.core.runio import write_json_atomic
 
 
@@ -105,7 +106,7 @@ def main() -> None:
         f"{'size':>8}"
     )
     for name, count in (("small", args.small_count), ("paper", args.paper_count)):
-        r = measure(get_preset(name), count, args.workers)
+        r = measure(get_preset(name).data, count, args.workers)
         results["cases"][name] = r
         print(
             f"{name:>6} {count:>7} {r['samples_per_s']:>9.2f} {r['terrain_s_per_map']:>13.2f} "

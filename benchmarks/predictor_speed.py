@@ -1,16 +1,25 @@
-"""Predictor speed: per-module latency of the shipped small 4CNet (paper Table V layout).
+"""Predictor speed: per-module latency of the shipped small 4CNet, end to end per method, and
+prediction time per robot per planning cycle in 30 x 30 m trials (issue 10, item 5).
 
-    python -m benchmarks.predictor_speed [--repeats 5] [--out benchmarks/out/predictor_speed.json]
+    python -m benchmarks.predictor_speed [--repeats 5] [--threads 1] [--trial-time 30]
+                                         [--out benchmarks/out/predictor_speed.json]
 
-Times the trajectory encoder, the MPN at 1, 2, 4 and 30 sampling steps, the obstacle head,
-the CN, and the end-to-end ``4cnet`` predictor on a 15 x 15 m robot map (150 x 150 at
-0.1 m, resampled to 64 x 64), at batch 1 and 6 (robots), fp32, median of ``--repeats``.
-Also inpaint and DB if available. Target for ``small``: end-to-end under 150 ms per robot.
+1. Modules of 4CNet (trajectory encoder, unet-reg prior, MPN at 1/2/4/30 steps, obstacle
+   head, CN) at batch 1 and 6, model grid 64 x 64.
+2. End to end on a 15 x 15 m robot map (150 x 150 at 0.1 m), batch 1 and 6 (robots): every
+   call gets new inputs, so the row cache of the deterministic predictors never hits.
+3. In the loop: a 30 x 30 m trial (sparse world, 3 robots, medium budget, `--trial-time`
+   simulated seconds, no recording) per method; prediction wall time / (planning cycles x
+   robots), and the row-cache hit share.
+Targets (issue 10): `4cnet` <= 50 ms at batch 1 and <= 30 ms per robot at batch 6;
+<= 150 ms per robot per cycle on 30 x 30 m for `4cnet`, `aem` and `taem`. fp32; torch runs
+``--threads`` threads (a study worker runs one).
 """
 
 from __future__ import annotations
 
 import argparse
+import platform
 import time
 from pathlib import Path
 
@@ -59,40 +68,108 @@ def _measure(p: FourCNet, b: int, rng: np.random.Generator, repeats: int) -> dic
     if p.cn is not None:
         x = torch.cat([obs, traj, mask], 1)
         r["cn"] = _median_ms(lambda: p.cn(x), repeats)
+    return r
+
+
+def end_to_end(names: list[str], b: int, repeats: int, rng: np.random.Generator) -> dict:
+    """Return median ms per call of each predictor on ``b`` 15 x 15 m maps, new inputs per
+    call (no cache hits)."""
     world = rng.random((b, 150, 150), dtype=np.float32)
     wmask = rng.random((b, 150, 150)) > 0.6
-    wtraj = np.zeros((b, 150, 150), np.float32)
-    for name in ("4cnet", "unet-reg", "inpaint"):
-        try:
-            pred = registry.make(name, None, resolution=0.1)
-        except Exception as exc:  # weights not trained yet: report, do not fake
-            r[f"end_to_end_{name}"] = float("nan")
-            print(f"skip {name}: {exc}")
-            continue
-        r[f"end_to_end_{name}"] = _median_ms(
-            lambda pred=pred: pred.predict(world, wmask, wtraj), repeats
+    wtraj = (rng.random((b, 150, 150)) > 0.99).astype(np.float32)
+    out = {}
+    for name in names:
+        pred = registry.make(name, None, resolution=0.1)
+        times = []
+        for k in range(repeats + 1):
+            m = wmask.copy()
+            m[:, 0, k] = ~m[:, 0, k]  # one cell differs from every earlier call
+            t0 = time.perf_counter()
+            pred.predict(world, m, wtraj)
+            times.append(time.perf_counter() - t0)
+        out[name] = 1e3 * float(np.median(times[1:]))  # the first call warms up
+    return out
+
+
+def in_loop(names: list[str], sim_time: float) -> dict:
+    """Return per method: prediction ms per robot per planning cycle in a 30 x 30 m trial."""
+    import dataclasses
+    import tempfile
+
+    from testbed.app.trial import Trial, TrialConfig
+    from testbed.world.terrain import TerrainConfig
+
+    out = {}
+    for name in names:
+        cfg = TrialConfig(
+            predictor=name, max_time=sim_time, record=False, study="bench",
+            terrain=dataclasses.replace(TerrainConfig(), size=(30.0, 30.0)),
         )
-    r["end_to_end_4cnet_per_robot"] = r["end_to_end_4cnet"] / b
-    return r
+        with tempfile.TemporaryDirectory() as tmp:
+            trial = Trial(cfg, Path(tmp))
+            s = trial.run()
+        rows = s["planning_cycles"] * cfg.robots
+        pred = trial.predictor
+        hits = getattr(pred, "cache_hits", 0)
+        done = getattr(pred, "rows_predicted", 0)
+        out[name] = {
+            "ms_per_robot_cycle": 1e3 * s["timers"].get("prediction", 0.0) / max(1, rows),
+            "planning_cycles": s["planning_cycles"],
+            "cache_hit_share": hits / max(1, hits + done),
+            "team_coverage": s["team_coverage"],
+        }
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--trial-time", type=float, default=30.0, help="simulated s per 30 m trial")
     ap.add_argument("--out", default="benchmarks/out/predictor_speed.json")
     args = ap.parse_args()
     torch.set_grad_enabled(False)
+    torch.set_num_threads(args.threads)
     p = FourCNet(resolution=15 / 64)
     rows: dict[str, dict[str, float]] = {}
     rng = np.random.default_rng(0)
     for b in (1, 6):
         rows[f"batch_{b}"] = _measure(p, b, rng, args.repeats)
     keys = list(rows["batch_1"])
-    print(f"{'module (ms)':>30} {'batch 1':>9} {'batch 6':>9}")
+    print(f"{'4cnet module (ms)':>30} {'batch 1':>9} {'batch 6':>9}")
     for k in keys:
         print(f"{k:>30} {rows['batch_1'][k]:>9.1f} {rows['batch_6'][k]:>9.1f}")
+    names = ["4cnet", "4cnet-cm", "unet-reg", "aem", "taem", "inpaint"]
+    e2e = {b: end_to_end(names, b, args.repeats, rng) for b in (1, 6)}
+    print(f"\n{'end to end, 15 x 15 m (ms)':>30} {'batch 1':>9} {'batch 6':>9} {'per robot':>10}")
+    for n in names:
+        print(f"{n:>30} {e2e[1][n]:>9.1f} {e2e[6][n]:>9.1f} {e2e[6][n] / 6:>10.1f}")
+    loop = in_loop(["4cnet", "aem", "taem"], args.trial_time)
+    print(f"\n{'30 x 30 m trial':>30} {'ms/robot/cycle':>15} {'cycles':>7} {'cache hits':>11}")
+    for n, r in loop.items():
+        print(
+            f"{n:>30} {r['ms_per_robot_cycle']:>15.1f} {r['planning_cycles']:>7d} "
+            f"{100 * r['cache_hit_share']:>10.0f}%"
+        )
+    targets = {
+        "4cnet_batch1_ms<=50": e2e[1]["4cnet"] <= 50,
+        "4cnet_batch6_per_robot_ms<=30": e2e[6]["4cnet"] / 6 <= 30,
+        **{f"{n}_30m_ms_per_robot_cycle<=150": r["ms_per_robot_cycle"] <= 150
+           for n, r in loop.items()},
+    }
+    print("\ntargets: " + ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in targets.items()))
     out = Path(args.out)
-    write_json_atomic(out, {"threads": torch.get_num_threads(), "samples": p.samples, "rows": rows})
+    write_json_atomic(
+        out,
+        {
+            "threads": args.threads,
+            "cpu": platform.processor() or platform.machine(),
+            "modules_4cnet_cm": rows,
+            "end_to_end_ms": {f"batch_{b}": e2e[b] for b in (1, 6)},
+            "in_loop_30m": loop,
+            "targets": targets,
+        },
+    )
     print(f"wrote {out}")
 
 

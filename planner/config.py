@@ -1,13 +1,17 @@
 """Configuration of the exploration planner: energy model, utility weights, band and tracking.
 
 Every field has a docstring with its unit; `PlannerConfig.__post_init__` rejects values out of
-range with a message that names the field, so a study file with a typo fails loudly.
+range with a ConfigError (a ValueError) that names the field, so a study file with a typo fails
+loudly. Fields with fixed choices are ``Literal`` types: TOML files and ``--help`` list them.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+from testbed.core.config import ConfigError, check_choice, check_range
 
 # Signed (alpha, beta, gamma) of Eq. 15, applied to I, T_norm and D_norm (see utility.py).
 # The paper states [4, -1, -5] in its frontier-selection paragraph (expert search) and
@@ -18,7 +22,8 @@ WEIGHT_PRESETS: dict[str, tuple[float, float, float]] = {
     "paper-tuned": (4.0, -1.0, -5.0),
 }
 
-UTILITIES = ("paper", "visibility")
+Utility = Literal["paper", "visibility"]
+UTILITIES: tuple[str, ...] = get_args(Utility)
 DEFAULT_SENSOR_RANGE = 1.5  # m, the paper's simulated LiDAR range
 
 JACKAL_MAX_SPEED = 2.0  # m/s, Clearpath Jackal top speed
@@ -39,7 +44,7 @@ class PlannerConfig:
     climb_cost: float = 2.0
     """Energy per metre climbed, Eq. 1 ``k`` (energy units / m); >= 0. Descending is free."""
 
-    weight_preset: str = "paper-exploration"
+    weight_preset: Literal["paper-exploration", "paper-tuned"] = "paper-exploration"
     """Signed Eq. 15 weights (alpha, beta, gamma) on (I, T_norm, D_norm).
 
     ``"paper-exploration"``: (0.33, -0.33, -0.33), the paper's "for all experiments" values;
@@ -51,7 +56,7 @@ class PlannerConfig:
     custom_weights: tuple[float, float, float] | None = None
     """Explicit signed (alpha, beta, gamma) overriding `weight_preset`; None to use the preset."""
 
-    utility: str = "visibility"
+    utility: Utility = "visibility"
     """Frontier scoring: ``"paper"`` = Eq. 15-17 (alpha I + beta T + gamma D, I a disc at the
     goal; the paper's table), ``"visibility"`` = what the LiDAR would newly see along the path
     and at the goal, ray-cast through the belief (predicted obstacles occlude; unobserved
@@ -155,56 +160,56 @@ class PlannerConfig:
     (and never chosen again) and the robot replans; > 0."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ValueError(f"PlannerConfig.{f.name} must be finite, got {value}")
-        _check_range("robot_radius", self.robot_radius, 0.0, 2.0)
-        _check_range("distance_cost", self.distance_cost, 0.0, math.inf, low_open=True)
-        _check_range("climb_cost", self.climb_cost, 0.0, math.inf)
-        if self.custom_weights is None and self.weight_preset not in WEIGHT_PRESETS:
-            raise ValueError(
-                f"PlannerConfig.weight_preset must be one of {sorted(WEIGHT_PRESETS)}, "
-                f"got {self.weight_preset!r}"
-            )
-        if self.custom_weights is not None:
+        n = type(self).__name__
+
+        def check(name: str, lo: float, hi: float | None, *, lo_open: bool = False) -> None:
+            check_range(n, name, getattr(self, name), lo, hi, lo_open=lo_open)
+
+        def check_int(name: str, lo: int, hi: int) -> None:
+            check_range(n, name, getattr(self, name), lo, hi, integer=True)
+
+        check("robot_radius", 0.0, 2.0)
+        check("distance_cost", 0.0, None, lo_open=True)
+        check("climb_cost", 0.0, None)
+        if self.custom_weights is None:
+            check_choice(n, "weight_preset", self.weight_preset, tuple(WEIGHT_PRESETS))
+        else:
             w = tuple(self.custom_weights)
-            if len(w) != 3 or not all(math.isfinite(float(x)) for x in w):
-                raise ValueError(
-                    "PlannerConfig.custom_weights must be three finite numbers "
-                    f"(alpha, beta, gamma), got {self.custom_weights!r}"
+            if len(w) != 3 or not all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in w
+            ):
+                raise ConfigError(
+                    f"{n}.custom_weights = {self.custom_weights!r}; give three finite numbers "
+                    "(alpha, beta, gamma)"
                 )
-        if self.utility not in UTILITIES:
-            raise ValueError(
-                f"PlannerConfig.utility must be one of {', '.join(UTILITIES)}, "
-                f"got {self.utility!r}"
-            )
+        check_choice(n, "utility", self.utility, UTILITIES)
         if self.sensor_range is not None:
-            _check_range("sensor_range", self.sensor_range, 0.0, 20.0, low_open=True)
-        _check_range("view_step", self.view_step, 0.0, 5.0, low_open=True)
-        _check_range("teammate_weight", self.teammate_weight, 0.0, 1.0)
-        _check_range("teammate_radius", self.teammate_radius, 0.0, 20.0, low_open=True)
-        _check_range("rate_offset", self.rate_offset, 0.0, 100.0)
-        _check_range("goal_spacing", self.goal_spacing, 0.0, 20.0, low_open=True)
-        _check_int("deep_rings", self.deep_rings, 1, 20)
-        _check_range("info_radius", self.info_radius, 0.0, 10.0, low_open=True)
-        _check_int("min_frontier_size", self.min_frontier_size, 1, 10000)
-        _check_int("max_candidates", self.max_candidates, 1, 1000)
-        _check_range("goal_tolerance", self.goal_tolerance, 0.0, 5.0, low_open=True)
-        _check_range("max_speed", self.max_speed, 0.0, JACKAL_MAX_SPEED, low_open=True)
-        _check_range("max_yaw_rate", self.max_yaw_rate, 0.0, JACKAL_MAX_YAW_RATE, low_open=True)
-        _check_range("yaw_gain", self.yaw_gain, 0.0, 100.0, low_open=True)
-        _check_range("turn_in_place_angle", self.turn_in_place_angle, 0.0, math.pi)
-        _check_range("slowdown_distance", self.slowdown_distance, 0.0, 10.0, low_open=True)
-        _check_range("band_spacing", self.band_spacing, 0.0, 2.0, low_open=True)
-        _check_range("band_horizon", self.band_horizon, 2.0 * self.band_spacing, 100.0)
-        _check_range("band_tension", self.band_tension, 0.0, 1.0, low_open=True)
-        _check_range("band_repulsion", self.band_repulsion, 0.0, 1.0)
-        _check_range("band_influence", self.band_influence, 0.0, 5.0, low_open=True)
-        _check_int("band_iterations", self.band_iterations, 0, 1000)
-        _check_range("lookahead", self.lookahead, 0.0, 10.0, low_open=True)
-        _check_range("replan_improvement", self.replan_improvement, 0.0, 10.0)
-        _check_range("stuck_timeout", self.stuck_timeout, 0.0, 1e4, low_open=True)
+            check("sensor_range", 0.0, 20.0, lo_open=True)
+        check("view_step", 0.0, 5.0, lo_open=True)
+        check("teammate_weight", 0.0, 1.0)
+        check("teammate_radius", 0.0, 20.0, lo_open=True)
+        check("rate_offset", 0.0, 100.0)
+        check("goal_spacing", 0.0, 20.0, lo_open=True)
+        check_int("deep_rings", 1, 20)
+        check("info_radius", 0.0, 10.0, lo_open=True)
+        check_int("min_frontier_size", 1, 10000)
+        check_int("max_candidates", 1, 1000)
+        check("goal_tolerance", 0.0, 5.0, lo_open=True)
+        check("max_speed", 0.0, JACKAL_MAX_SPEED, lo_open=True)
+        check("max_yaw_rate", 0.0, JACKAL_MAX_YAW_RATE, lo_open=True)
+        check("yaw_gain", 0.0, 100.0, lo_open=True)
+        check("turn_in_place_angle", 0.0, math.pi)
+        check("slowdown_distance", 0.0, 10.0, lo_open=True)
+        check("band_spacing", 0.0, 2.0, lo_open=True)
+        check("band_horizon", 2.0 * self.band_spacing, 100.0)
+        check("band_tension", 0.0, 1.0, lo_open=True)
+        check("band_repulsion", 0.0, 1.0)
+        check("band_influence", 0.0, 5.0, lo_open=True)
+        check_int("band_iterations", 0, 1000)
+        check("lookahead", 0.0, 10.0, lo_open=True)
+        check("replan_improvement", 0.0, 10.0)
+        check("stuck_timeout", 0.0, 1e4, lo_open=True)
 
     @property
     def sensing_radius(self) -> float:
@@ -219,20 +224,3 @@ class PlannerConfig:
             return a, b, g
         return WEIGHT_PRESETS[self.weight_preset]
 
-
-def _check_range(
-    name: str, value: float, low: float, high: float, *, low_open: bool = False
-) -> None:
-    """Raise ValueError naming `name` unless low <= value <= high (low < value if low_open)."""
-    ok = (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise ValueError(f"PlannerConfig.{name} must be in {bracket}{low}, {high}], got {value}")
-
-
-def _check_int(name: str, value: int, low: int, high: int) -> None:
-    """Raise ValueError naming `name` unless `value` is an int in [low, high]."""
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ValueError(
-            f"PlannerConfig.{name} must be an integer in [{low}, {high}], got {value!r}"
-        )

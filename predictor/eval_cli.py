@@ -11,54 +11,90 @@ database raise `testbed.core.config.UserError` subclasses (one line, exit code 2
 
 from __future__ import annotations
 
-import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 from predictor import evaluate, registry
-from predictor.data.store import SPLITS, DatasetError
+from predictor.data.store import DatasetError
 from testbed.core.config import ConfigError
 from testbed.core.runio import ensure_dir
 
-
-def add_eval_command(sub: argparse._SubParsersAction) -> None:
-    """Add ``eval`` and ``build-db`` to the ``fourcnet`` command."""
-    p = sub.add_parser("eval", help="evaluate predictors on a dataset split (Table I)")
-    p.add_argument(
-        "--methods", default="npe,inpaint,inpaint-ns", help="comma-separated predictor names"
-    )
-    p.add_argument("--data", default="data/small")
-    p.add_argument(
-        "--split",
-        default="test",
-        choices=SPLITS,
-        help="test (Table I), val (calibration maps), heldout (both), train or all",
-    )
-    p.add_argument(
-        "--weights-dir",
-        default=None,
-        help="folder of learned weights (default: the shipped assets/weights)",
-    )
-    p.add_argument("--csp", default="0.25,0.5,1.0", help="CSP values to evaluate")
-    p.add_argument("--limit", type=int, default=None, help="first N samples of the split")
-    p.add_argument(
-        "--reference", default=None, help="method compared against each other one (Wilcoxon)"
-    )
-    p.add_argument("--out", default="runs/out/eval/table1")
-    p.add_argument("--figure-samples", type=int, default=6)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=run_eval_cmd)
-    b = sub.add_parser("build-db", help="build the DB baseline's map database")
-    b.add_argument("--data", default="data/small")
-    b.add_argument("--count", type=int, default=5000, help="training maps kept (paper: 5000)")
-    b.add_argument("--out", default=None, help="database file (default: DB's standard path)")
-    b.set_defaults(func=run_build_db)
+Split = Literal["test", "val", "heldout", "train", "all"]
+"""Dataset splits (`predictor.data.store.SPLITS`; a test keeps the two equal)."""
 
 
-def run_build_db(ns: argparse.Namespace) -> int:
+@dataclass(frozen=True)
+class EvalArgs:
+    """The flags of ``fourcnet eval``."""
+
+    methods: tuple[str, ...] = ("npe", "inpaint", "inpaint-ns")
+    """Predictor names, comma-separated (e.g. db,inpaint,unet-reg,4cnet)."""
+    data: Path = Path("data/small")
+    """Dataset folder (`fourcnet data generate`)."""
+    split: Split = "test"
+    """test (Table I), val (calibration maps), heldout (both), train or all."""
+    weights_dir: Path | None = None
+    """Folder of learned weights (None: the shipped assets/weights)."""
+    csp: tuple[float, ...] = (0.25, 0.5, 1.0)
+    """CSP values to evaluate, comma-separated."""
+    limit: int | None = None
+    """Evaluate the first N samples of the split (None: all)."""
+    reference: str | None = None
+    """Method compared against each other one (Wilcoxon; None: the first)."""
+    out: Path = Path("runs/out/eval/table1")
+    """Output folder: samples.csv, table.md, stats.json, figure.png."""
+    figure_samples: int = 6
+    """Samples shown in figure.png."""
+    seed: int = 0
+    """Seed of the sampling predictors."""
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    """Where the learned predictors run: auto (CUDA if torch sees a GPU), cpu or cuda."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+@dataclass(frozen=True)
+class BuildDbArgs:
+    """The flags of ``fourcnet build-db``."""
+
+    data: Path = Path("data/small")
+    """Dataset whose training split's ground-truth maps make the database."""
+    count: int = 5000
+    """Training maps kept (paper: 5000)."""
+    out: Path | None = None
+    """Database file (None: DB's standard path, assets/weights/db_small.npz)."""
+
+
+def main_eval(argv: list[str], prog: str = "fourcnet eval") -> int:
+    """Run ``fourcnet eval`` with ``argv``; return the exit code."""
+    from testbed.core.cli import parse
+
+    args = parse(
+        EvalArgs,
+        argv,
+        prog=prog,
+        description="Evaluate predictors on a dataset split (paper Table I): samples.csv, "
+        "table.md (means +- std, Friedman and Bonferroni-corrected Wilcoxon tests), stats.json "
+        "and figure.png in --out.",
+    )
+    return run_eval_cmd(args)
+
+
+def main_build_db(argv: list[str], prog: str = "fourcnet build-db") -> int:
+    """Run ``fourcnet build-db`` with ``argv``; return the exit code."""
+    from testbed.core.cli import parse
+
+    args = parse(
+        BuildDbArgs, argv, prog=prog, description="Build the DB baseline's map database."
+    )
+    return run_build_db(args)
+
+
+def run_build_db(ns: BuildDbArgs) -> int:
     """Build the DB database from the training split's ground-truth maps."""
     from predictor.baselines import DatabasePredictor
     from predictor.baselines.db import DEFAULT_DATABASE
@@ -84,11 +120,12 @@ def run_build_db(ns: argparse.Namespace) -> int:
     return 0
 
 
-def run_eval_cmd(ns: argparse.Namespace) -> int:
+def run_eval_cmd(ns: EvalArgs) -> int:
     """Run the Table I evaluation; return the exit code."""
     from predictor.data.store import MapDataset
 
     names, csps = _check_flags(ns)
+    device = _device(ns.device)
     ds = MapDataset(ns.data, ns.split)
     n = len(ds) if ns.limit is None else min(ns.limit, len(ds))
     if n == 0:
@@ -116,10 +153,12 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
         return t, np.where(m, t, 0.0).astype(np.float32), m, tr
 
     methods = {
-        m: registry.make(m, None, resolution=resolution, seed=ns.seed, weights=ns.weights_dir)
+        m: registry.make(
+            m, None, resolution=resolution, seed=ns.seed, weights=ns.weights_dir, device=device
+        )
         for m in names
     }
-    res = evaluate.run_eval(methods, batch_fn, n_robots, csps, progress=not ns.no_progress)
+    res = evaluate.run_eval(methods, batch_fn, n_robots, csps, progress=ns.progress)
     conds = evaluate.conditions(n_robots, csps)
     evaluate.write_csv(
         res, ds.global_indices[:n], {c: ix for c, ix, _ in conds}, out / "samples.csv"
@@ -129,8 +168,8 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
     table_map = evaluate.markdown_table(res, sig, "map")
     header = (
         f"# Table I — {ns.data} ({ns.split} split, {n} samples)\n\n"
-        f"Command: `fourcnet eval --methods {ns.methods} --data {ns.data} --split "
-        f"{ns.split} --csp {ns.csp}"
+        f"Command: `fourcnet eval --methods {','.join(names)} --data {ns.data} --split "
+        f"{ns.split} --csp {','.join(f'{q:g}' for q in csps)}"
         + (f" --limit {ns.limit}" if ns.limit else "")
         + (f" --reference {ns.reference}" if ns.reference else "")
         + (f" --weights-dir {ns.weights_dir}" if ns.weights_dir else "")
@@ -144,9 +183,9 @@ def run_eval_cmd(ns: argparse.Namespace) -> int:
     return 0
 
 
-def _check_flags(ns: argparse.Namespace) -> tuple[list[str], tuple[float, ...]]:
+def _check_flags(ns: EvalArgs) -> tuple[list[str], tuple[float, ...]]:
     """Return (method names, CSP values) of the eval flags; raise ConfigError naming the flag."""
-    names = [m.strip() for m in ns.methods.split(",") if m.strip()]
+    names = [m.strip() for m in ns.methods if m.strip()]
     if not names:
         raise ConfigError("--methods is empty; give comma-separated predictor names")
     choices = [m for m in registry.names() if m != "oracle"]  # the oracle needs a world
@@ -155,21 +194,33 @@ def _check_flags(ns: argparse.Namespace) -> tuple[list[str], tuple[float, ...]]:
             raise ConfigError(
                 f"--methods: unknown predictor {m!r}; choose from {', '.join(choices)}"
             )
+    methods = ",".join(names)
     if len(set(names)) != len(names):
-        raise ConfigError(f"--methods {ns.methods!r} names a method twice")
+        raise ConfigError(f"--methods {methods!r} names a method twice")
     if ns.reference is not None and ns.reference not in names:
-        raise ConfigError(f"--reference {ns.reference!r} is not one of --methods {ns.methods!r}")
-    try:
-        csps = tuple(float(x) for x in ns.csp.split(",") if x.strip())
-    except ValueError:
-        raise ConfigError(f"--csp {ns.csp!r}: expected numbers like 0.25,0.5,1.0") from None
+        raise ConfigError(f"--reference {ns.reference!r} is not one of --methods {methods!r}")
+    csps = tuple(float(q) for q in ns.csp)
+    shown = ",".join(f"{q:g}" for q in csps)
     if not csps or not all(0.0 <= q <= 1.0 for q in csps):  # also rejects NaN
-        raise ConfigError(f"--csp {ns.csp!r}: give CSP values in [0, 1], e.g. 0.25,0.5,1.0")
+        raise ConfigError(f"--csp {shown!r}: give CSP values in [0, 1], e.g. 0.25,0.5,1.0")
     if ns.limit is not None and ns.limit < 1:
         raise ConfigError(f"--limit = {ns.limit}; evaluate at least 1 sample")
     if ns.figure_samples < 1:
         raise ConfigError(f"--figure-samples = {ns.figure_samples}; show at least 1 sample")
     return names, csps
+
+
+def _device(name: str) -> str:
+    """Return the device the learned predictors get for ``--device`` ``name`` ("cpu" or
+    "cuda"); raise ConfigError naming --device where CUDA is asked for and absent."""
+    import torch
+
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(
+            f"--device cuda: torch {torch.__version__} sees no CUDA GPU here; install a CUDA "
+            "build of torch on a GPU machine (README, GPU installs) or use --device cpu"
+        )
+    return "cuda" if name != "cpu" and torch.cuda.is_available() else "cpu"
 
 
 def _unit(x: np.ndarray) -> np.ndarray:

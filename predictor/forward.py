@@ -27,16 +27,27 @@ def mpn_cond(b: dict[str, torch.Tensor], prior: torch.Tensor | None) -> torch.Te
     return torch.cat(parts, 1)
 
 
-def reg_forward(net, traj_enc, b: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Return unet-reg's map in [0, 1] with observed cells re-imposed."""
-    with torch.no_grad():
-        _, tokens = traj_enc(b["traj"])
+def reg_forward(
+    net, traj_enc, b: dict[str, torch.Tensor], tokens: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Return unet-reg's map in [0, 1] with observed cells re-imposed.
+
+    ``tokens``: the trajectory encoder's spatial tokens of ``b["traj"]`` when the caller has
+    them already (one encoder pass serves the prior, the MPN and the obstacle head).
+    """
+    if tokens is None:
+        with torch.no_grad():
+            _, tokens = traj_enc(b["traj"])
     out = torch.sigmoid(net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float())
     return torch.where(b["mask"] > 0.5, b["observed"], out)
 
 
-def obstacle_logits(net, traj_enc, b: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Return the obstacle head's per-cell logits ``[B, 1, S, S]`` (same inputs as unet-reg)."""
-    with torch.no_grad():
-        _, tokens = traj_enc(b["traj"])
+def obstacle_logits(
+    net, traj_enc, b: dict[str, torch.Tensor], tokens: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Return the obstacle head's per-cell logits ``[B, 1, S, S]`` (same inputs as unet-reg;
+    ``tokens`` as in `reg_forward`)."""
+    if tokens is None:
+        with torch.no_grad():
+            _, tokens = traj_enc(b["traj"])
     return net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float()

@@ -1,15 +1,20 @@
 """Learned predictors behind the interface: 4CNet, 4CNet without CN, unet-reg, AEM, T-AEM.
 
-Each loads its weights (``assets/weights/<name>_<preset>.safetensors`` + sidecar) and
-predicts batches over robots, on the model's own grid via ``predictor.tiling``. Every call
-is seeded (the sampler's noise comes from a generator seeded per call from ``seed``), so a
-trial is reproducible.
+Each loads its weights (``assets/weights/<stem>_<preset>.safetensors`` + sidecar; the
+sidecar's architecture config is checked against what the preset expects) and predicts
+batches over robots, on the preset's grid via ``predictor.tiling``. Every call is seeded:
+the sampler's noise comes from a generator per call and model window, derived from
+``seed``, the call count and the window index (`window_seed`), so a trial is reproducible
+and no two windows of a large map share their noise.
 """
 
 from __future__ import annotations
 
+import hashlib
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -17,46 +22,85 @@ import torch
 from predictor.base import Prediction, check_batch
 from predictor.consistency import sample, sample_steps
 from predictor.forward import from_signed, mpn_cond, obstacle_logits, reg_forward
-from predictor.models import (
-    AEMConfig,
-    CNConfig,
-    EncoderConfig,
-    MPNConfig,
-    RegConfig,
-    get_preset,
-)
+from predictor.models import config_dict
+from predictor.presets import DEFAULT_PRESET, WEIGHTS, Preset, get_preset
 from predictor.tiling import predict_tiled, window_starts
 from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, read_sidecar
 
-WORLD_EXTENT = 15.0  # m covered by one model window (the datasets' map size)
 HEAD_MARGIN = 0.02  # with an obstacle head, free cells stay this far below the threshold
+_WINDOW_STRIDE = 0x9E3779B97F4A7C15  # odd 64-bit constant (2^64 / golden ratio): window seeds
+
+# Networks already in memory, by weights stem: ``(network, its sidecar record)``.
+Given = Mapping[str, tuple[torch.nn.Module, dict[str, Any]]]
 
 
-def weights_path(name: str, preset: str = "small", root: Path = WEIGHTS_DIR) -> Path:
+def weights_path(name: str, preset: str = DEFAULT_PRESET, root: Path = WEIGHTS_DIR) -> Path:
     """Return the weights file of network ``name`` in ``preset``."""
     return Path(root) / f"{name}_{preset}.safetensors"
 
 
-def _load(name: str, preset: str, build, cfg_cls, root: Path = WEIGHTS_DIR):
-    path = weights_path(name, preset, root)
+def build_network(stem: str, cfg: Any, preset: Preset, token_dim: int = 0) -> torch.nn.Module:
+    """Return a fresh network for weights ``stem`` from its architecture config ``cfg``;
+    ``token_dim`` is the trajectory encoder's token size (the U-Nets attend to it)."""
+    if stem == "traj_encoder":
+        return cfg.build(1)
+    if stem in ("mpn", "mpn_paper"):
+        return cfg.denoiser(token_dim)
+    if stem in ("unet_reg", "obstacle_head"):
+        return cfg.build(token_dim)
+    if stem == "cn":
+        return cfg.build()
+    return cfg.build(preset.encoder.embed_dim)  # aem, taem: the embedding only with trajectory
+
+
+def load_network(
+    stem: str,
+    preset: str | Preset = DEFAULT_PRESET,
+    root: Path = WEIGHTS_DIR,
+    token_dim: int = 0,
+    given: Given | None = None,
+) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Return ``(network, sidecar record)`` of weights ``stem`` of ``preset`` from ``root``.
+
+    The sidecar's architecture config must be the one the preset expects for ``stem``
+    (`Preset.expected_config`: only the ablation fields may differ); otherwise WeightsError
+    names the file, the first mismatching key and the fix. ``token_dim``: see
+    `build_network`. A stem in ``given`` is returned as it is (training calibrates a network
+    before it saves it).
+    """
+    if given and stem in given:
+        return given[stem]
+    p = get_preset(preset) if isinstance(preset, str) else preset
+    path = weights_path(stem, p.name, root)
     rec = read_sidecar(path)
-    try:
-        cfg = cfg_cls(
-            **{k: tuple(v) if isinstance(v, list) else v for k, v in rec["config"].items()}
-        )
-    except TypeError as exc:
+    bad = p.config_mismatch(stem, rec.get("config", {}))
+    if bad is not None:
+        key, got, want = bad
         raise WeightsError(
-            f"{path.with_suffix('.json')}: config does not fit {cfg_cls.__name__} ({exc}); retrain"
-        ) from None
-    net = build(cfg)
-    load_weights(net, path, rec["config"])
+            f"{path.with_suffix('.json')}: config key {key!r} is {got!r}, but preset "
+            f"{p.name!r} expects {want!r} for {stem}; retrain it with `fourcnet train "
+            f"{WEIGHTS.get(stem, stem)} --preset {p.name}` or restore the file from the "
+            "repository"
+        )
+    cfg = p.expected_config(stem, rec.get("config"))
+    net = build_network(stem, cfg, p, token_dim)
+    load_weights(net, path, config_dict(cfg))
     net.eval()
     return net, rec
 
 
-def load_traj_encoder(preset: str = "small", root: Path = WEIGHTS_DIR):
+def load_traj_encoder(
+    preset: str | Preset = DEFAULT_PRESET, root: Path = WEIGHTS_DIR, given: Given | None = None
+):
     """Return the CMTP trajectory encoder and its sidecar."""
-    return _load("traj_encoder", preset, lambda c: c.build(1), EncoderConfig, root)
+    return load_network("traj_encoder", preset, root, 0, given)
+
+
+def window_seed(seed: int, call: int, window: int) -> int:
+    """Return the noise seed of model window ``window`` in call ``call`` of a predictor
+    seeded ``seed``: window 0 keeps the per-call seed ``seed * 1_000_003 + call``, each
+    further window steps by an odd 64-bit constant, so windows never share a stream."""
+    return (seed * 1_000_003 + call + window * _WINDOW_STRIDE) % 2**64
 
 
 def head_combine(
@@ -78,23 +122,140 @@ def head_combine(
     )
 
 
+def cascade_levels(
+    wins: list[tuple[int, int]], order: np.ndarray, w: int
+) -> list[list[tuple[int, int]]]:
+    """Return the windows of a cascade visited in ``order``, grouped into levels that can
+    run as one batch with exactly the sequential result.
+
+    A window depends on every earlier window (in ``order``) that overlaps it; its level is
+    one more than the deepest of those. Windows of one level never overlap, so each sees
+    precisely the predictions it would see when visited one at a time.
+    """
+    depth: list[int] = []
+    placed: list[tuple[int, int]] = []
+    for k in order:
+        r, c = wins[int(k)]
+        d = 0
+        for (pr, pc), pd in zip(placed, depth, strict=True):
+            if abs(pr - r) < w and abs(pc - c) < w:
+                d = max(d, pd + 1)
+        placed.append((r, c))
+        depth.append(d)
+    levels: list[list[tuple[int, int]]] = [[] for _ in range(max(depth) + 1)] if depth else []
+    for rc, d in zip(placed, depth, strict=True):
+        levels[d].append(rc)
+    return levels
+
+
+def resolve_device(device: str) -> torch.device:
+    """Return the torch device for ``device`` ("cpu", "cuda", "cuda:N" or "auto" = CUDA when
+    available); ConfigError naming the value when CUDA is asked for and absent."""
+    from testbed.core.config import ConfigError
+
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(
+            f"device {device!r}: this machine has no CUDA device (torch "
+            f"{torch.__version__}, CUDA build: {torch.version.cuda is not None}); use "
+            "--device cpu (or auto)"
+        )
+    try:
+        return torch.device(device)
+    except RuntimeError:
+        raise ConfigError(f"device {device!r}: choose cpu, cuda, cuda:N or auto") from None
+
+
 class _Learned(ABC):
-    """Shared plumbing: input checks, tiling and the model grid."""
+    """Shared plumbing: input checks, tiling, the model grid, the device and a row cache.
+
+    A deterministic model (``deterministic = True``: the same inputs always give the same
+    output) keeps the outputs of its last ``CACHE_ROWS`` model-grid rows, keyed by the
+    bytes of (observed, mask, trajectory): a window whose inputs did not change since an
+    earlier call (most windows of a large world between two planning cycles, and every
+    never-seen window) is not predicted again. Results are identical with or without it.
+    """
 
     name = "learned"
     threshold = 0.8
+    deterministic = False
+    CACHE_ROWS = 512
 
-    def __init__(self, preset: str, resolution: float, seed: int) -> None:
+    def __init__(self, preset: str, resolution: float | None, seed: int, device: str) -> None:
         self.preset = get_preset(preset)
-        self.resolution = resolution
+        self.resolution = self.preset.resolution if resolution is None else resolution
         self.seed = seed
         self.calls = 0
+        self.device = resolve_device(device)
+        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
+        self._enc_cache: dict[bytes, tuple[torch.Tensor, torch.Tensor]] = {}
+        self.cache_hits = 0
+        self.rows_predicted = 0
+
+    def _to_device(self, *nets: torch.nn.Module | None) -> None:
+        for net in nets:
+            if net is not None:
+                net.to(self.device)
+
+    def _encode(self, traj: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Return the trajectory encoder's ``(embedding, tokens)`` of ``traj [B, 1, S, S]``.
+
+        Per row, cached by the trajectory image's bytes: a robot's received trajectories
+        change only when an exchange brings new points, so most planning cycles reuse them.
+        The encoder is deterministic (eval mode), so results equal an uncached pass.
+        """
+        keys = [
+            hashlib.blake2b(np.packbits(t.cpu().numpy() > 0.5).tobytes(), digest_size=20).digest()
+            + str(tuple(t.shape[-2:])).encode()
+            for t in traj
+        ]
+        rows = [self._enc_cache.get(k) for k in keys]
+        todo = [i for i, r in enumerate(rows) if r is None]
+        if todo:
+            emb, tok = self.traj(traj[todo])
+            for j, i in enumerate(todo):
+                rows[i] = (emb[j], tok[j])
+                self._enc_cache[keys[i]] = rows[i]
+            while len(self._enc_cache) > self.CACHE_ROWS:
+                self._enc_cache.pop(next(iter(self._enc_cache)))
+        return torch.stack([r[0] for r in rows]), torch.stack([r[1] for r in rows])
 
     @abstractmethod
     def _model(
-        self, obs: np.ndarray, mask: np.ndarray, traj: np.ndarray
+        self, obs: np.ndarray, mask: np.ndarray, traj: np.ndarray, window: int
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Return ``(image, confidence | None)`` for ``[B, cells, cells]`` model-grid inputs."""
+        """Return ``(image, confidence | None)`` for ``[B, cells, cells]`` model-grid inputs
+        of model window number ``window`` of this call."""
+
+    def _cached_model(self, obs, mask, traj, window):
+        """`_model` over the rows not in the cache (deterministic models only)."""
+        if not self.deterministic:
+            self.rows_predicted += len(obs)
+            return self._model(obs, mask, traj, window)
+        keys = [
+            hashlib.blake2b(
+                np.ascontiguousarray(o, np.float32).tobytes()
+                + np.packbits(m).tobytes()
+                + np.packbits(t > 0.5).tobytes(),
+                digest_size=20,
+            ).digest()
+            for o, m, t in zip(obs, mask, traj, strict=True)
+        ]
+        rows = [self._cache.get(k) for k in keys]
+        todo = [i for i, r in enumerate(rows) if r is None]
+        self.cache_hits += len(keys) - len(todo)
+        self.rows_predicted += len(todo)
+        if todo:
+            img, conf = self._model(obs[todo], mask[todo], traj[todo], window)
+            for j, i in enumerate(todo):
+                rows[i] = (img[j], None if conf is None else conf[j])
+                self._cache[keys[i]] = rows[i]
+            while len(self._cache) > self.CACHE_ROWS:
+                self._cache.pop(next(iter(self._cache)))
+        img = np.stack([r[0] for r in rows])
+        conf = None if rows[0][1] is None else np.stack([r[1] for r in rows])
+        return img, conf
 
     def predict(
         self, observed: np.ndarray, mask: np.ndarray, trajectories: np.ndarray
@@ -104,23 +265,25 @@ class _Learned(ABC):
         self.calls += 1
         with torch.no_grad():
             img, conf = predict_tiled(
-                self._model,
+                self._cached_model,
                 observed,
                 mask,
                 trajectories,
                 self.resolution,
                 self.preset.cells,
-                WORLD_EXTENT,
+                self.preset.world_size,
             )
         return Prediction(image=img, confidence=conf, threshold=self.threshold)
 
 
-def _tensors(obs, mask, traj) -> dict[str, torch.Tensor]:
+def _tensors(obs, mask, traj, device: torch.device | None = None) -> dict[str, torch.Tensor]:
     t = {
         "observed": torch.from_numpy(np.asarray(obs, np.float32))[:, None],
         "mask": torch.from_numpy(np.asarray(mask, np.float32))[:, None],
         "traj": torch.from_numpy(np.asarray(traj, np.float32))[:, None],
     }
+    if device is not None and device.type != "cpu":
+        t = {k: v.to(device, non_blocking=True) for k, v in t.items()}
     t["observed"] = t["observed"] * t["mask"]
     return t
 
@@ -129,157 +292,229 @@ class RegressionPredictor(_Learned):
     """``unet-reg``: the MPN's U-Net trained as a direct regressor (the strongest baseline)."""
 
     name = "unet-reg"
+    deterministic = True
 
     def __init__(
         self,
-        preset: str = "small",
-        resolution: float = 15 / 64,
+        preset: str = DEFAULT_PRESET,
+        resolution: float | None = None,
         seed: int = 0,
         root: Path = WEIGHTS_DIR,
+        given: Given | None = None,
+        device: str = "cpu",
     ) -> None:
-        super().__init__(preset, resolution, seed)
-        self.traj, _ = load_traj_encoder(preset, root)
-        self.net, rec = _load(
-            "unet_reg", preset, lambda c: c.build(self.traj.token_dim), RegConfig, root
-        )
+        super().__init__(preset, resolution, seed, device)
+        self.traj, _ = load_traj_encoder(self.preset, root, given)
+        self.net, rec = load_network("unet_reg", self.preset, root, self.traj.token_dim, given)
         self.threshold = float(rec.get("threshold", 0.8))
+        self._to_device(self.traj, self.net)
 
-    def _model(self, obs, mask, traj):
-        out = reg_forward(self.net, self.traj, _tensors(obs, mask, traj))
-        return out[:, 0].numpy(), None
+    def _model(self, obs, mask, traj, window):
+        b = _tensors(obs, mask, traj, self.device)
+        out = reg_forward(self.net, self.traj, b, self._encode(b["traj"])[1])
+        return out[:, 0].cpu().numpy(), None
 
 
 class FourCNet(_Learned):
-    """4CNet: consistency-model MPN (+ optional unet-reg prior) with the confidence network.
+    """4CNet: CMTP trajectory tokens, the map (unet-reg prior, optionally refined by the
+    consistency MPN), the obstacle head's obstacle decisions and the confidence network.
 
-    ``samples`` one-step (or ``steps``-step) samples are drawn batched; the map is their mean.
-    ``use_cn=False`` is the paper's 4CNet-C-E predictor: no confidence (the planner then uses
-    uniform uncertainty). After a call, ``last_spread`` holds the samples' per-cell standard
-    deviation on the model grid (a sampled uncertainty beside the CN), or None for one sample.
+    ``use_mpn=False`` (the shipped ``4cnet``) takes the prior as the map: measured on the
+    held-out maps the consistency MPN does not change it (docs/training.md: MSE 2820 vs
+    2823, OIOU and FSIM equal to three digits), and it costs most of a call, so the
+    pipeline without it is the best in the loop; the MPN stays selectable (``4cnet-cm``).
+    This pipeline is deterministic, so it shares the row cache of `_Learned`.
+    ``use_mpn=True``: ``samples`` one-step (or ``steps``-step) samples are drawn batched and
+    the map is their mean; after a call ``last_spread`` holds their per-cell standard
+    deviation on the model grid (None for one sample). ``use_cn=False`` is the paper's
+    4CNet-C-E: no confidence (the planner then uses uniform uncertainty). ``given`` (stem ->
+    network and record) replaces weights files by networks in memory.
     """
 
     def __init__(
         self,
         name: str = "4cnet",
-        preset: str = "small",
-        resolution: float = 15 / 64,
+        preset: str = DEFAULT_PRESET,
+        resolution: float | None = None,
         seed: int = 0,
         use_cn: bool = True,
         steps: int | None = None,
         samples: int | None = None,
         root: Path = WEIGHTS_DIR,
         obstacle_head: bool | str = "auto",
+        given: Given | None = None,
+        use_mpn: bool = True,
+        device: str = "cpu",
     ) -> None:
-        super().__init__(preset, resolution, seed)
+        super().__init__(preset, resolution, seed, device)
         self.name = name if use_cn else f"{name}-nocn"
         stem = "mpn_paper" if name == "4cnet-paper" else "mpn"
-        self.traj, _ = load_traj_encoder(preset, root)
-        self.mpn, rec = _load(
-            stem, preset, lambda c: c.denoiser(self.traj.token_dim), MPNConfig, root
-        )
+        p = self.preset
+        self.traj, _ = load_traj_encoder(p, root, given)
+        token_dim = self.traj.token_dim
+        self.mpn, rec = load_network(stem, p, root, token_dim, given)
         self.prior_net = None
         if rec["config"].get("prior"):
-            self.prior_net, _ = _load(
-                "unet_reg", preset, lambda c: c.build(self.traj.token_dim), RegConfig, root
+            self.prior_net, _ = load_network("unet_reg", p, root, token_dim, given)
+        if not use_mpn and self.prior_net is None:
+            raise WeightsError(
+                f"{weights_path(stem, p.name, root)}: use_mpn=False takes the unet-reg prior "
+                "as the map, but this MPN has no prior (the paper variant); use the MPN"
             )
+        self.use_mpn = use_mpn
+        self.deterministic = not use_mpn
         self.steps = int(steps or rec.get("steps_default", 1))
         self.samples = int(samples or rec.get("samples_default", 1))
         self.threshold = float(rec.get("threshold", 0.8))
+        self.last_spread = None
         self.cn = None
         if use_cn:
-            self.cn, _ = _load("cn", preset, lambda c: c.build(), CNConfig, root)
+            self.cn, _ = load_network("cn", p, root, 0, given)
         # The obstacle head decides obstacle cells (4cnet only; "auto" = when the weights
         # folder has one, as the shipped one does).
         self.head = None
         self.head_threshold = 0.5
-        head_file = weights_path("obstacle_head", preset, root)
+        head_file = weights_path("obstacle_head", p.name, root)
         if name != "4cnet-paper" and (
             obstacle_head is True or (obstacle_head == "auto" and head_file.is_file())
         ):
-            self.head, hrec = _load(
-                "obstacle_head", preset, lambda c: c.build(self.traj.token_dim), RegConfig, root
-            )
+            self.head, hrec = load_network("obstacle_head", p, root, token_dim, given)
             self.head_threshold = float(hrec.get("threshold", 0.5))
         elif obstacle_head is False:
             self.name += "-nohead"
+        self._to_device(self.traj, self.mpn, self.prior_net, self.cn, self.head)
 
-    def _model(self, obs, mask, traj):
-        b = _tensors(obs, mask, traj)
+    def _model(self, obs, mask, traj, window):
+        b = _tensors(obs, mask, traj, self.device)
         n = len(obs)
-        _, tokens = self.traj(b["traj"])
-        prior = reg_forward(self.prior_net, self.traj, b) if self.prior_net is not None else None
-        cond = mpn_cond(b, prior)
-        k = self.samples
-        rep = {key: v.repeat(k, 1, 1, 1) for key, v in b.items()}
-        gen = torch.Generator().manual_seed(self.seed * 1_000_003 + self.calls)
-        out = sample(
-            self.mpn,
-            cond.repeat(k, 1, 1, 1),
-            tokens.repeat(k, 1, 1),
-            2 * rep["observed"] - 1,
-            rep["mask"],
-            sample_steps(self.steps),
-            gen,
-        )
-        maps = from_signed(out).reshape(k, n, *out.shape[1:])
-        img = maps.mean(0)
+        _, tokens = self._encode(b["traj"])  # the prior, the MPN and the head share it
+        prior = None
+        if self.prior_net is not None:
+            prior = reg_forward(self.prior_net, self.traj, b, tokens)
+        if self.use_mpn:
+            cond = mpn_cond(b, prior)
+            k = self.samples
+            rep = {key: v.repeat(k, 1, 1, 1) for key, v in b.items()}
+            gen = torch.Generator().manual_seed(window_seed(self.seed, self.calls, window))
+            out = sample(
+                self.mpn,
+                cond.repeat(k, 1, 1, 1),
+                tokens.repeat(k, 1, 1),
+                2 * rep["observed"] - 1,
+                rep["mask"],
+                sample_steps(self.steps),
+                gen,
+            )
+            maps = from_signed(out).reshape(k, n, *out.shape[1:])
+            img = maps.mean(0)
+            self.last_spread = maps.std(0)[:, 0].cpu().numpy() if k > 1 else None
+        else:
+            img = prior
         mpn_img = torch.where(b["mask"] > 0.5, b["observed"], img)  # what D_PM holds
         if self.head is not None:
-            p = torch.sigmoid(obstacle_logits(self.head, self.traj, b))
+            p = torch.sigmoid(obstacle_logits(self.head, self.traj, b, tokens))
             img = head_combine(img, p, b["traj"], self.head_threshold, self.threshold)
         img = torch.where(b["mask"] > 0.5, b["observed"], img)
-        self.last_spread = maps.std(0)[:, 0].numpy() if k > 1 else None
         if self.cn is None:
-            return img[:, 0].numpy(), None
-        # The CN judges the MPN's own map, as it was trained to (D_PM has no head).
+            return img[:, 0].cpu().numpy(), None
+        # The CN judges the map before the head, as it was trained to (D_PM has no head).
         conf = self.cn(torch.cat([mpn_img, b["traj"], b["mask"]], 1))
         conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
-        return img[:, 0].numpy(), conf[:, 0].numpy()
+        return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
 
 
 class AEMPredictor(_Learned):
     """AEM / T-AEM: a fixed target window slid over the unknown region in a cascade.
 
     Windows (20 % overlap) are visited from the most observed to the least; each predicts
-    its unobserved cells, which then count as known for the windows after it.
+    its unobserved cells, which then count as known for the windows after it. The cascade
+    slides over the whole map at the preset's cell size (a sliding-window method needs no
+    outer tiling). Windows that do not overlap any earlier one run together
+    (`cascade_levels`: the same result as one at a time), and the robots of a batch go
+    through their cascades in lock step: one batched call per level. Deterministic, so the
+    row cache of `_Learned` applies.
     """
+
+    deterministic = True
 
     def __init__(
         self,
         trajectory: bool = False,
-        preset: str = "small",
-        resolution: float = 15 / 64,
+        preset: str = DEFAULT_PRESET,
+        resolution: float | None = None,
         seed: int = 0,
         root: Path = WEIGHTS_DIR,
+        given: Given | None = None,
+        device: str = "cpu",
     ) -> None:
-        super().__init__(preset, resolution, seed)
+        super().__init__(preset, resolution, seed, device)
         self.name = "taem" if trajectory else "aem"
-        self.traj, _ = load_traj_encoder(preset, root)
-        embed = self.preset.encoder.embed_dim if trajectory else 0
-        self.net, rec = _load(self.name, preset, lambda c: c.build(embed), AEMConfig, root)
-        self.window = int(rec["config"]["window"])
+        self.traj, _ = load_traj_encoder(self.preset, root, given)
+        self.net, rec = load_network(self.name, self.preset, root, 0, given)
+        self.window = self.preset.aem.window
         self.trajectory = trajectory
         self.threshold = float(rec.get("threshold", 0.8))
+        self._to_device(self.traj, self.net)
 
-    def _model(self, obs, mask, traj):
-        b = _tensors(obs, mask, traj)
-        emb = self.traj(b["traj"])[0] if self.trajectory else None
+    def predict(
+        self, observed: np.ndarray, mask: np.ndarray, trajectories: np.ndarray
+    ) -> Prediction:
+        """Return the batch's predictions: one cascade over the whole map on the model grid."""
+        observed, mask, trajectories = check_batch(observed, mask, trajectories)
+        self.calls += 1
+        with torch.no_grad():
+            img, conf = predict_tiled(
+                self._cached_model,
+                observed,
+                mask,
+                trajectories,
+                self.resolution,
+                self.preset.cells,
+                self.preset.world_size,
+                whole=True,
+            )
+        return Prediction(image=img, confidence=conf, threshold=self.threshold)
+
+    def _model(self, obs, mask, traj, window):
+        b = _tensors(obs, mask, traj, self.device)
+        n = len(obs)
+        # The trajectory embedding sees the preset's window (what T-AEM was trained on): the
+        # map resampled to it when the map is larger.
+        emb = None
+        if self.trajectory:
+            t = b["traj"]
+            if t.shape[-2:] != (self.preset.cells, self.preset.cells):
+                t = torch.nn.functional.adaptive_max_pool2d(t, self.preset.cells)
+            emb = self._encode(t)[0]
         known = b["mask"].clone()
         img = b["observed"].clone()
-        s, w = obs.shape[-1], self.window
-        wins = [(r, c) for r in window_starts(s, w) for c in window_starts(s, w)]
-        for i in range(len(obs)):
-            order = sorted(
-                wins,
-                key=lambda rc: -float(known[i, 0, rc[0] : rc[0] + w, rc[1] : rc[1] + w].mean()),
-            )
-            for r, c in order:
-                sl = (slice(i, i + 1), slice(None), slice(r, r + w), slice(c, c + w))
-                target = 1 - known[sl]
-                if target.sum() == 0:
+        rows, cols = obs.shape[-2:]
+        w = self.window
+        wins = [(r, c) for r in window_starts(rows, w) for c in window_starts(cols, w)]
+        share = torch.stack(
+            [known[:, 0, r : r + w, c : c + w].mean((1, 2)) for r, c in wins], 1
+        )  # [n, windows]: observed share per window, per robot
+        order = torch.argsort(-share, dim=1, stable=True).cpu().numpy()
+        levels = [cascade_levels(wins, order[i], w) for i in range(n)]
+        for lv in range(max(len(x) for x in levels)):
+            todo, crops, targets = [], [], []
+            for i in range(n):
+                if lv >= len(levels[i]):
                     continue
-                e = None if emb is None else emb[i : i + 1]
-                pred = self.net(torch.cat([img[sl], target], 1), e)
-                img[sl] = torch.where(target > 0.5, pred, img[sl])
-                known[sl] = torch.ones_like(target)
-        return img[:, 0].numpy(), None
+                for r, c in levels[i][lv]:
+                    target = 1 - known[i : i + 1, :, r : r + w, c : c + w]
+                    if target.sum() == 0:
+                        continue
+                    todo.append((i, r, c))
+                    crops.append(img[i : i + 1, :, r : r + w, c : c + w])
+                    targets.append(target)
+            if not todo:
+                continue
+            tgt = torch.cat(targets)
+            e = None if emb is None else emb[[i for i, _, _ in todo]]
+            pred = self.net(torch.cat([torch.cat(crops), tgt], 1), e)
+            for j, (i, r, c) in enumerate(todo):
+                sl = (slice(i, i + 1), slice(None), slice(r, r + w), slice(c, c + w))
+                img[sl] = torch.where(tgt[j : j + 1] > 0.5, pred[j : j + 1], img[sl])
+                known[sl] = 1.0
+        return img[:, 0].cpu().numpy(), None

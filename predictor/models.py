@@ -1,19 +1,23 @@
-"""Network configs and presets: ``small`` (trained on this CPU) and ``paper`` (GPU users).
+"""Architecture configs of the networks (the presets that combine them: `predictor.presets`).
 
 Each config is a frozen dataclass (a docstring under every field) that builds its network;
-the config is stored in the weights' sidecar and checked on load.
+the config is stored in the weights' sidecar and checked on load. Importing this module does
+not import torch (the networks are imported when built), so the presets are cheap to read.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
-from torch import nn
+if TYPE_CHECKING:
+    from torch import nn
 
-from predictor.nn.aem import AEMNet
-from predictor.nn.confidence import ConfidenceNet
-from predictor.nn.resnet import Encoder
-from predictor.nn.unet import UNet
+    from predictor.consistency import Denoiser
+    from predictor.nn.aem import AEMNet
+    from predictor.nn.confidence import ConfidenceNet
+    from predictor.nn.resnet import Encoder
+    from predictor.nn.unet import UNet
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,8 @@ class EncoderConfig:
 
     def build(self, in_channels: int = 1) -> Encoder:
         """Return the encoder network."""
+        from predictor.nn.resnet import Encoder
+
         return Encoder(
             in_channels, self.depth, self.width, self.embed_dim, self.dropout, self.stem_stride
         )
@@ -55,7 +61,7 @@ class MPNConfig:
     residual: bool = False
     """With a prior: predict the residual from it (the model starts at the prior)."""
 
-    def denoiser(self, token_dim: int):
+    def denoiser(self, token_dim: int) -> Denoiser:
         """Return the consistency model (Denoiser) around a fresh inner U-Net."""
         from predictor.consistency import Denoiser
 
@@ -63,6 +69,8 @@ class MPNConfig:
 
     def build(self, token_dim: int) -> UNet:
         """Return the inner U-Net (input: noisy map + observed image + mask [+ prior])."""
+        from predictor.nn.unet import UNet
+
         in_ch = 4 if self.prior else 3
         return UNet(
             in_ch,
@@ -89,6 +97,8 @@ class RegConfig:
 
     def build(self, token_dim: int) -> UNet:
         """Return the U-Net (input: observed image + mask; output: map logits)."""
+        from predictor.nn.unet import UNet
+
         return UNet(2, 1, self.channels, self.attn_levels, token_dim, "cross", self.norm, False)
 
 
@@ -105,6 +115,8 @@ class CNConfig:
 
     def build(self) -> ConfidenceNet:
         """Return the confidence network."""
+        from predictor.nn.confidence import ConfidenceNet
+
         return ConfidenceNet(self.depth, self.width, self.latent)
 
 
@@ -121,51 +133,9 @@ class AEMConfig:
 
     def build(self, embed_dim: int = 0) -> AEMNet:
         """Return the AEM network."""
+        from predictor.nn.aem import AEMNet
+
         return AEMNet(self.width, embed_dim if self.trajectory else 0)
-
-
-@dataclass(frozen=True)
-class ModelPreset:
-    """Every network of one preset, plus its map resolution."""
-
-    name: str
-    cells: int
-    encoder: EncoderConfig
-    mpn: MPNConfig
-    reg: RegConfig
-    cn: CNConfig
-    aem: AEMConfig
-
-
-PRESETS = {
-    "small": ModelPreset(
-        "small",
-        64,
-        EncoderConfig(stem_stride=2),
-        MPNConfig(),
-        RegConfig(),
-        # CN depth 2, not the paper's 6: at equal CPU time it had the lower CN MSE and the
-        # better error ranking (docs/training.md, CN depth study).
-        CNConfig(depth=2),
-        AEMConfig(),
-    ),
-    "paper": ModelPreset(
-        "paper",
-        224,
-        EncoderConfig(depth=50, width=64, embed_dim=512, stem_stride=4),
-        MPNConfig(channels=(128, 128, 256, 256, 512), norm="batch"),
-        RegConfig(channels=(128, 128, 256, 256, 512), norm="batch"),
-        CNConfig(depth=6, width=64, latent=64),
-        AEMConfig(window=80, width=64),
-    ),
-}
-
-
-def get_preset(name: str) -> ModelPreset:
-    """Return the model preset ``name``; raise naming the choices."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-    return PRESETS[name]
 
 
 def config_dict(cfg: object) -> dict:

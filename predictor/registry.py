@@ -43,13 +43,13 @@ def _db(ctx: Context) -> Predictor:
 
 
 def _learned(kind: str, **kw):
-    """Return a factory of a learned predictor (weights from assets/weights, small preset)."""
+    """Return a factory of a learned predictor (weights from assets/weights, default preset;
+    without a resolution the predictor works on the preset's own grid)."""
 
     def factory(ctx: Context) -> Predictor:
         from predictor import learned
 
-        res = ctx.resolution if ctx.resolution is not None else 15.0 / 64
-        common = {"resolution": res, "seed": ctx.seed}
+        common = {"resolution": ctx.resolution, "seed": ctx.seed, "device": ctx.device}
         if ctx.weights is not None:
             common["root"] = Path(ctx.weights)
         if kind == "reg":
@@ -77,10 +77,15 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "unet-reg": _learned("reg"),
     "aem": _learned("aem", trajectory=False),
     "taem": _learned("aem", trajectory=True),
-    "4cnet": _learned("4cnet", name="4cnet"),
-    "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False),
+    # The shipped 4CNet pipeline: CMTP tokens -> unet-reg prior -> obstacle head -> CN. The
+    # consistency MPN does not change the prior measurably (docs/training.md), so it is off
+    # by default and selectable as 4cnet-cm.
+    "4cnet": _learned("4cnet", name="4cnet", use_mpn=False),
+    "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False, use_mpn=False),
+    "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False, use_mpn=False),
+    # With the consistency MPN sampling the map (mean of the sidecar's samples_default).
+    "4cnet-cm": _learned("4cnet", name="4cnet-cm"),
     "4cnet-paper": _learned("4cnet", name="4cnet-paper"),
-    "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False),
     # The MPN's own map (no head, no CN): what D_PM holds and the CN is trained to judge.
     "4cnet-mpn": _learned("4cnet", name="4cnet", use_cn=False, obstacle_head=False),
 }
@@ -95,6 +100,7 @@ class Context:
     resolution: float | None = None
     seed: int = 0
     weights: Path | None = None
+    device: str = "cpu"
 
 
 def register(name: str, factory: Callable[[Context], Predictor]) -> None:
@@ -113,8 +119,14 @@ def make(
     resolution: float | None = None,
     seed: int = 0,
     weights: str | Path | None = None,
+    device: str = "cpu",
 ) -> Predictor:
-    """Return the predictor called ``name``; raise naming the valid choices."""
+    """Return the predictor called ``name``; raise naming the valid choices.
+
+    ``device`` ("cpu", "cuda", "cuda:N", "auto") is where a learned predictor's networks
+    run; the other methods are numpy and ignore it.
+    """
     if name not in _FACTORIES:
         raise ValueError(f"unknown predictor {name!r}; choose one of {', '.join(names())}")
-    return _FACTORIES[name](Context(truth, resolution, seed, Path(weights) if weights else None))
+    ctx = Context(truth, resolution, seed, Path(weights) if weights else None, device)
+    return _FACTORIES[name](ctx)

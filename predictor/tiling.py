@@ -3,7 +3,8 @@
 A model sees square maps of ``cells`` cells covering ``extent`` metres (64 cells for 15 m
 in the small preset). A robot's map of any size is resampled to the model's cell size, cut
 into windows of ``cells`` with 20 % overlap (one window when it fits), predicted window by
-window, blended (mean over overlaps), and resampled back.
+window (each told its index, so a sampling model draws its own noise per window), blended
+(mean over overlaps), and resampled back.
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-Fn = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray | None]]
+# fn(observed, mask, trajectories, window index) -> (image, confidence | None)
+Fn = Callable[[np.ndarray, np.ndarray, np.ndarray, int], tuple[np.ndarray, np.ndarray | None]]
 
 
 def resample(img: np.ndarray, shape: tuple[int, int], kind: str) -> np.ndarray:
@@ -56,11 +58,15 @@ def predict_tiled(
     model_cells: int,
     model_extent: float,
     overlap: float = 0.2,
+    whole: bool = False,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Return ``(image, confidence | None)`` on the input grid from a model on its own grid.
 
-    ``fn(obs, mask, traj)`` predicts ``[B, cells, cells]`` batches. Observed cells are
-    restored exactly on the input grid afterwards.
+    ``fn(obs, mask, traj, window)`` predicts ``[B, cells, cells]`` batches; ``window``
+    numbers the windows 0, 1, ... in row-major order (0 when the map fits one window).
+    ``whole=True`` gives ``fn`` the whole map on the model grid as one window (each side
+    at least ``model_cells``), for models that slide their own window (AEM). Observed cells
+    are restored exactly on the input grid afterwards.
     """
     b, h, w = observed.shape
     scale = resolution / (model_extent / model_cells)  # model cells per input cell
@@ -78,15 +84,22 @@ def predict_tiled(
     cacc = np.zeros((b, mh, mw), np.float64)
     cnt = np.zeros((mh, mw), np.float64)
     has_conf = False
-    for r0 in window_starts(mh, model_cells, overlap):
-        for c0 in window_starts(mw, model_cells, overlap):
-            sl = (slice(None), slice(r0, r0 + model_cells), slice(c0, c0 + model_cells))
-            img, conf = fn(o[sl], m[sl], t[sl].astype(np.float32))
-            acc[sl] += img
-            if conf is not None:
-                cacc[sl] += conf
-                has_conf = True
-            cnt[sl[1:]] += 1
+    corners = [
+        (r0, c0)
+        for r0 in window_starts(mh, model_cells, overlap)
+        for c0 in window_starts(mw, model_cells, overlap)
+    ]
+    size = (model_cells, model_cells)
+    if whole:
+        corners, size = [(0, 0)], (mh, mw)
+    for index, (r0, c0) in enumerate(corners):
+        sl = (slice(None), slice(r0, r0 + size[0]), slice(c0, c0 + size[1]))
+        img, conf = fn(o[sl], m[sl], t[sl].astype(np.float32), index)
+        acc[sl] += img
+        if conf is not None:
+            cacc[sl] += conf
+            has_conf = True
+        cnt[sl[1:]] += 1
     img = (acc / cnt).astype(np.float32)
     out = resample(img, (h, w), "area")
     out = np.where(mask, observed, out).astype(np.float32)

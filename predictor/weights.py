@@ -104,14 +104,12 @@ def load_weights(
             "from the repository or retrain"
         )
     if config is not None and record.get("config") != config:
-        diff = sorted(
-            k
-            for k in set(config) | set(record.get("config", {}))
-            if config.get(k) != record.get("config", {}).get(k)
-        )
+        got = record.get("config", {})
+        key = min(k for k in set(config) | set(got) if config.get(k) != got.get(k))
         raise WeightsError(
-            f"{path} was trained with a different config (fields {diff}); "
-            "build the network from the sidecar's config or retrain"
+            f"{path.with_suffix('.json')}: config key {key!r} is {got.get(key, '(missing)')!r}, "
+            f"not {config.get(key, '(no such field)')!r} as the network asked for; build the "
+            "network from the sidecar's config or retrain"
         )
     try:
         state = load_file(str(path))

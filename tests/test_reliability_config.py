@@ -1,10 +1,13 @@
 """Issue 13, property tests: random values for every TrialConfig field, given as a dict
 (`from_dict`), as command-line flags or in a TOML file, give a config whose numbers are all
-finite or a ConfigError, never another exception. Parsing only: no trial runs."""
+finite or a ConfigError (or, for a flag tyro cannot even read, a one-line usage error with
+exit code 2), never another exception. Parsing only: no trial runs."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import math
 import tempfile
 import typing
@@ -14,9 +17,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from testbed.app.cli import _trial_config, build_parser
+from testbed.app.run_cli import RunArgs, parse_trial_args
 from testbed.app.trial import TrialConfig
-from testbed.core.config import ConfigError, check_range, field_docs, from_dict
+from testbed.core.cli import leaves
+from testbed.core.config import ConfigError, check_range, from_dict
 
 
 def _leaves(cls: type, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
@@ -50,7 +54,21 @@ TOML_VALUES += ["[1, 2]", "[nan, 15]", "{a = 1}", "true", "1979-05-27", "2.5", '
 PROPERTY = settings(
     max_examples=150, deadline=None, database=None, suppress_health_check=list(HealthCheck)
 )
-PARSER = build_parser()
+
+
+def _run_config(argv: list[str]) -> TrialConfig | None:
+    """Return the trial config of ``fourcnet run ARGV``, or None for a ConfigError or a
+    usage error (exit code 2 after one line naming the command)."""
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err):
+            return parse_trial_args(RunArgs, argv, "fourcnet run")[1]
+    except ConfigError:
+        return None
+    except SystemExit as exc:
+        lines = err.getvalue().splitlines()
+        assert exc.code == 2 and len(lines) == 1 and lines[0].startswith("fourcnet run: error:")
+        return None
 
 
 def _nest(pairs) -> dict:
@@ -82,9 +100,11 @@ def _flag(path: tuple[str, ...]) -> str:
     return "--" + "-".join(path).replace("_", "-")
 
 
-def test_every_field_is_reachable_and_documented():
+def test_every_field_is_a_flag_of_fourcnet_run():
     assert len(LEAVES) > 40 and ("sim", "comms", "csp") in LEAVES
-    assert all(field_docs(TrialConfig).get(name) for name in ("robots", "budget_energy"))
+    flags = {leaf.attrs[1:]: leaf.flag for leaf in leaves(RunArgs) if leaf.attrs[0] == "trial"}
+    assert set(flags) == set(LEAVES)
+    assert flags[("sim", "comms", "csp")] == "--sim.comms.csp" and flags[("seed",)] == "--seed"
 
 
 @PROPERTY
@@ -100,12 +120,9 @@ def test_from_dict_gives_a_finite_config_or_a_config_error(pairs):
 @PROPERTY
 @given(st.lists(st.tuples(st.sampled_from(LEAVES), TEXT), min_size=1, max_size=3))
 def test_cli_flags_give_a_finite_config_or_a_config_error(pairs):
-    ns = PARSER.parse_args(["run", *(f"{_flag(p)}={v}" for p, v in pairs)])
-    try:
-        cfg = _trial_config(ns)
-    except ConfigError:
-        return
-    _assert_finite(cfg)
+    cfg = _run_config([f"{_flag(p)}={v}" for p, v in pairs])
+    if cfg is not None:
+        _assert_finite(cfg)
 
 
 @PROPERTY
@@ -120,12 +137,9 @@ def test_toml_files_give_a_finite_config_or_a_config_error(pairs):
     with tempfile.TemporaryDirectory() as tmp:
         toml = Path(tmp) / "trial.toml"
         toml.write_text(text)
-        ns = PARSER.parse_args(["run", "--config", str(toml)])
-        try:
-            cfg = _trial_config(ns)
-        except ConfigError:
-            return
-    _assert_finite(cfg)
+        cfg = _run_config(["--config", str(toml)])
+    if cfg is not None:
+        _assert_finite(cfg)
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, True, "3", None])

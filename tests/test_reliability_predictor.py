@@ -17,7 +17,6 @@ import torch
 
 from predictor import registry
 from predictor.data import DataPreset
-from predictor.data.presets import PRESETS
 from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, save_weights
 from testbed.app.cli import main
 from testbed.world.obstacles import ObstacleConfig
@@ -50,11 +49,6 @@ def _digests(folder: Path) -> dict[str, str]:
 
 
 @pytest.fixture()
-def tiny_preset(monkeypatch):
-    monkeypatch.setitem(PRESETS, "tiny", TINY)  # `--preset tiny` for the data commands
-
-
-@pytest.fixture()
 def one_thread():
     """Train on one thread: on a shared 2-core machine, more threads make a step 5x slower."""
     n = torch.get_num_threads()
@@ -73,11 +67,12 @@ def data(tmp_path_factory) -> Path:
 
 
 def _gen(out: Path, seed: int, *extra: str) -> list[str]:
-    return ["data", "generate", "--preset", "tiny", "--out", str(out), "--seed", str(seed),
+    # --count 8: one map of the small preset (--preset takes the built-in presets only)
+    return ["data", "generate", "--preset", "small", "--out", str(out), "--seed", str(seed),
             "--workers", "1", "--no-progress", *extra]  # fmt: skip
 
 
-def test_generate_never_replaces_a_dataset_made_with_other_settings(tmp_path, tiny_preset, capsys):
+def test_generate_never_replaces_a_dataset_made_with_other_settings(tmp_path, capsys):
     out = tmp_path / "ds"
     assert main(_gen(out, 0, "--count", "8")) == 0
     before = _digests(out)

@@ -40,6 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 TINY = ["--terrain-size", "8,8", "--robots", "2", "--predictor", "npe", "--no-progress"]
 TINY += ["--terrain-obstacles-fraction", "0.04"]  # what fits an 8 x 8 m world
 TINY_ID = "npe__sparse-8x8__r2__opposite__medium__s0"
+SHORT = ["--max-time", "2"]  # 2 s of sim (0.5 s wall; 5 s took 1.5 s): a complete run suffices
 # A default-size trial: long enough (tens of seconds) to be caught while it runs.
 LONG = ["--predictor", "npe", "--record", "false", "--no-progress", "--max-time", "600"]
 LONG_ID = "npe__sparse-15x15__r3__opposite__medium__s0"
@@ -86,7 +87,7 @@ def _wait_for_staging(study: Path, proc: subprocess.Popen, rows: int = 0) -> Pat
 
 def test_rerun_over_a_complete_run_is_refused_and_overwrite_replaces_it_whole(tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["run", *TINY, "--max-time", "5", "--out", str(out)]) == 0
+    assert main(["run", *TINY, *SHORT, "--out", str(out)]) == 0
     run = out / "default" / TINY_ID
     first = _files(run)
     assert {"config.json", "metrics.jsonl", "recording.rrd", "summary.json"} == set(first)
@@ -95,14 +96,14 @@ def test_rerun_over_a_complete_run_is_refused_and_overwrite_replaces_it_whole(tm
         assert (run / name).stat().st_mode & 0o777 == default_file_mode()
     capsys.readouterr()
     # Same trial id, different settings the id leaves out: refused, nothing touched.
-    assert main(["run", *TINY, "--max-time", "7", "--out", str(out)]) == 2
+    assert main(["run", *TINY, "--max-time", "3", "--out", str(out)]) == 2
     err = _err_line(capsys)
     assert str(run) in err and "already complete" in err and "--overwrite" in err
     assert main(["run", *TINY, "--max-time", "nan", "--out", str(out)]) == 2
     assert "TrialConfig.max_time" in _err_line(capsys)
     assert _files(run) == first
     # --overwrite without recording: the old recording does not survive beside the new summary.
-    assert main(["run", *TINY, "--max-time", "5", "--record", "false", "--overwrite",
+    assert main(["run", *TINY, *SHORT, "--record", "false", "--overwrite",
                  "--out", str(out)]) == 0  # fmt: skip
     assert set(_files(run)) == {"config.json", "metrics.jsonl", "summary.json"}
     assert is_complete(run) and _leftovers(run.parent) == []  # no staging, no lock
@@ -110,7 +111,7 @@ def test_rerun_over_a_complete_run_is_refused_and_overwrite_replaces_it_whole(tm
 
 def test_failed_overwrite_exits_1_and_keeps_the_complete_run(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
-    assert main(["run", *TINY, "--max-time", "5", "--record", "false", "--out", str(out)]) == 0
+    assert main(["run", *TINY, *SHORT, "--record", "false", "--out", str(out)]) == 0
     run = out / "default" / TINY_ID
     first = _files(run)
     real = Trial._run_into
@@ -121,7 +122,7 @@ def test_failed_overwrite_exits_1_and_keeps_the_complete_run(tmp_path, capsys, m
 
     monkeypatch.setattr(Trial, "_run_into", diverge)
     capsys.readouterr()
-    args = ["run", *TINY, "--max-time", "5", "--record", "false", "--overwrite"]
+    args = ["run", *TINY, *SHORT, "--record", "false", "--overwrite"]
     assert main([*args, "--out", str(out)]) == 1
     err = _err_line(capsys)
     assert err.startswith("fourcnet: run failed:") and "mjWARN_BADQACC" in err
@@ -174,7 +175,7 @@ def test_interrupted_run_leaves_nothing_and_exits_130(tmp_path, capsys, monkeypa
 
     monkeypatch.setattr(Trial, "_run_into", interrupted)
     out = tmp_path / "out"
-    assert main(["run", *TINY, "--max-time", "2", "--record", "false", "--out", str(out)]) == 130
+    assert main(["run", *TINY, *SHORT, "--record", "false", "--out", str(out)]) == 130
     assert _err_line(capsys).startswith("fourcnet: interrupted:")
     assert list((out / "default").iterdir()) == []  # no run folder, staging folder or lock
 

@@ -1,7 +1,7 @@
 """Datasets of fourcnet (paper Section V): the map-trajectory set D_MT and predicted maps D_PM.
 
-- `DataPreset`, `PRESETS`, `get_preset`: what a dataset holds (``small``: 64 x 64 cells,
-  10,000 samples; ``paper``: 224 x 224 cells, 75,000 samples).
+- `DataPreset`: what a dataset holds; the built-in ones are ``predictor.presets.get_preset(
+  name).data`` (``small``: 64 x 64 cells, 10,000 samples; ``paper``: 224 x 224, 75,000).
 - `make_map_samples`, `generate`: draw samples on seeded terrains and write them in
   sha256-checked, memory-mappable shards with a manifest (resumable, parallel).
 - `generate_predicted`: a predictor's output for every sample (D_PM).
@@ -12,13 +12,12 @@ Generate from the command line with ``fourcnet data generate --preset small --ou
 
 from predictor.data.generate import generate, make_map_samples, split_maps
 from predictor.data.predicted import generate_predicted
-from predictor.data.presets import PRESETS, DataPreset, get_preset
+from predictor.data.presets import DataPreset
 from predictor.data.store import GENERATOR_VERSION, DatasetError, MapDataset, describe
 from predictor.data.visibility import RayTable, observe_along, ray_table, visible_cells
 
 __all__ = [
     "GENERATOR_VERSION",
-    "PRESETS",
     "DataPreset",
     "DatasetError",
     "MapDataset",
@@ -26,7 +25,6 @@ __all__ = [
     "describe",
     "generate",
     "generate_predicted",
-    "get_preset",
     "make_map_samples",
     "observe_along",
     "ray_table",

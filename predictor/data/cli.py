@@ -1,22 +1,74 @@
 """The ``fourcnet data`` commands: ``data generate``, ``data predicted`` and ``data info``.
 
-`add_data_commands(subparsers)` adds them to the ``fourcnet`` parser (testbed/cli.py); each
-sets ``func(namespace) -> exit code``. ``python -m predictor.data.cli data ...`` runs them
-on their own. User mistakes raise `testbed.core.config.UserError` subclasses (exit code 2): a
-dataset made with other settings is never replaced without ``--overwrite``, and ``info``
-re-hashes every shard file against the manifest.
+`main(argv, prog)` takes the command (``generate``, ``predicted`` or ``info``) as
+``argv[0]`` and parses the rest from that command's frozen arguments dataclass
+(`GenerateArgs`, `PredictedArgs`, `InfoArgs`) with `testbed.core.cli.parse`. User mistakes
+raise `testbed.core.config.UserError` subclasses (exit code 2): a dataset made with other
+settings is never replaced without ``--overwrite``, and ``info`` re-hashes every shard file
+against the manifest.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
-from predictor.data.presets import PRESETS
+from tyro.conf import Positional
+
+from predictor.presets import DEFAULT_PRESET, PresetName
 from testbed.core.config import ConfigError, UserError
+
+
+@dataclass(frozen=True)
+class GenerateArgs:
+    """The flags of ``fourcnet data generate``."""
+
+    out: Path
+    """Dataset directory."""
+    preset: PresetName = DEFAULT_PRESET
+    """Preset whose dataset (D_MT) to generate (predictor.presets)."""
+    count: int | None = None
+    """Samples to write (None: the preset's count)."""
+    seed: int = 0
+    """Dataset seed (terrains, robots, split)."""
+    workers: int = min(2, os.cpu_count() or 1)
+    """Worker processes."""
+    resume: bool = True
+    """Keep intact shards of the same generation; --no-resume rewrites every shard."""
+    progress: bool = True
+    """Print the size line and a progress bar."""
+    overwrite: bool = False
+    """Allow replacing a dataset in --out made with another seed, preset or count."""
+
+
+@dataclass(frozen=True)
+class PredictedArgs:
+    """The flags of ``fourcnet data predicted``."""
+
+    data: Path
+    """Source dataset directory (D_MT)."""
+    out: Path
+    """D_PM directory."""
+    predictor: str = "4cnet-mpn"
+    """Registered predictor name (not oracle)."""
+    seed: int = 0
+    """Sampling seed of the predictor."""
+    progress: bool = True
+    """Show a progress bar."""
+    overwrite: bool = False
+    """Allow replacing predictions in --out made by another predictor or source."""
+
+
+@dataclass(frozen=True)
+class InfoArgs:
+    """The argument of ``fourcnet data info``."""
+
+    dir: Positional[Path]
+    """Dataset directory."""
 
 
 def _positive(flag: str, value: int | None, low: int) -> None:
@@ -59,10 +111,10 @@ def _refuse_other_dataset(out: Path, key: str, count: int, what: str) -> None:
         )
 
 
-def _cmd_generate(ns: argparse.Namespace) -> int:
+def generate_cmd(ns: GenerateArgs) -> int:
     """Return 0 after generating a dataset as the flags say."""
     from predictor.data.generate import generate, generation_key
-    from predictor.data.presets import get_preset
+    from predictor.presets import get_preset
     from testbed.core.runio import ensure_dir
 
     _positive("--count", ns.count, 1)
@@ -71,26 +123,26 @@ def _cmd_generate(ns: argparse.Namespace) -> int:
     out = Path(ns.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; give a dataset directory")
-    preset = get_preset(ns.preset)
+    preset = get_preset(ns.preset).data
     count = preset.count if ns.count is None else ns.count
     if not ns.overwrite and out.is_dir():
         _refuse_other_dataset(out, generation_key(preset, ns.seed), count, "dataset")
     ensure_dir(out, "--out")
     manifest = generate(
-        Path(ns.out),
-        ns.preset,
+        out,
+        preset,
         count=ns.count,
         seed=ns.seed,
         workers=ns.workers,
-        resume=not ns.no_resume,
-        progress=not ns.no_progress,
+        resume=ns.resume,
+        progress=ns.progress,
     )
     c = manifest["counts"]
     print(f"wrote {c['total']} samples (train {c['train']}, test {c['test']}) to {ns.out}")
     return 0
 
 
-def _cmd_info(ns: argparse.Namespace) -> int:
+def info_cmd(ns: InfoArgs) -> int:
     """Return 0 after printing a dataset's summary and checking every shard file's sha256.
 
     Raises DatasetError (exit code 2) naming the damaged files when any is missing or corrupt.
@@ -117,7 +169,7 @@ def _cmd_info(ns: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_predicted(ns: argparse.Namespace) -> int:
+def predicted_cmd(ns: PredictedArgs) -> int:
     """Return 0 after writing D_PM: ``--predictor``'s map for every sample of ``--data``."""
     from predictor import registry
     from predictor.data.predicted import generate_predicted
@@ -147,74 +199,73 @@ def _cmd_predicted(ns: argparse.Namespace) -> int:
                 "use another --out, or --overwrite to replace them"
             )
     ensure_dir(out, "--out")
-    manifest = generate_predicted(ds, pred, out, progress=not ns.no_progress)
+    manifest = generate_predicted(ds, pred, out, progress=ns.progress)
     print(f"wrote {ns.out}: {manifest['counts']['total']} predicted maps by {ns.predictor}")
     return 0
 
 
-def add_data_commands(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Return the ``data`` parser after adding it (with ``generate`` and ``info``)."""
-    data = subparsers.add_parser("data", help="generate or inspect map-prediction datasets")
-    sub = data.add_subparsers(dest="data_command", required=True)
-    gen = sub.add_parser(
-        "generate",
-        help="generate the map-trajectory dataset D_MT (resumable)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    gen.add_argument("--preset", choices=sorted(PRESETS), default="small", help="dataset preset")
-    gen.add_argument(
-        "--count", type=int, default=None, help="samples to write (None: the preset's count)"
-    )
-    gen.add_argument("--out", required=True, help="dataset directory")
-    gen.add_argument("--seed", type=int, default=0, help="dataset seed (terrains, robots, split)")
-    gen.add_argument(
-        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes"
-    )
-    gen.add_argument(
-        "--no-resume", action="store_true", help="rewrite every shard, even intact ones"
-    )
-    gen.add_argument("--no-progress", action="store_true", help="no size line or progress bar")
-    gen.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="allow replacing a dataset in --out made with another seed, preset or count",
-    )
-    gen.set_defaults(func=_cmd_generate)
-    pm = sub.add_parser(
-        "predicted",
-        help="generate D_PM: a predictor's maps for every sample of a dataset (for the CN)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    pm.add_argument("--predictor", default="4cnet-mpn", help="registered predictor name")
-    pm.add_argument("--data", required=True, help="source dataset directory (D_MT)")
-    pm.add_argument("--out", required=True, help="D_PM directory")
-    pm.add_argument("--seed", type=int, default=0, help="sampling seed of the predictor")
-    pm.add_argument("--no-progress", action="store_true", help="no progress bar")
-    pm.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="allow replacing predictions in --out made by another predictor or source",
-    )
-    pm.set_defaults(func=_cmd_predicted)
-    info = sub.add_parser(
-        "info", help="print a dataset's manifest summary and verify every shard's sha256"
-    )
-    info.add_argument("dir", help="dataset directory")
-    info.set_defaults(func=_cmd_info)
-    return data
+# command -> (arguments dataclass, function, one-line help)
+COMMANDS: dict[str, tuple[type, Callable, str]] = {
+    "generate": (
+        GenerateArgs,
+        generate_cmd,
+        "generate the map-trajectory dataset D_MT (resumable; same preset, count and seed, "
+        "same bytes)",
+    ),
+    "predicted": (
+        PredictedArgs,
+        predicted_cmd,
+        "generate D_PM: a predictor's map for every sample of a dataset (for the CN)",
+    ),
+    "info": (InfoArgs, info_cmd, "print a dataset's summary and verify every shard's sha256"),
+}
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Return the exit code of ``data ...`` run as its own command line."""
-    p = argparse.ArgumentParser(prog="fourcnet", description="fourcnet datasets")
-    add_data_commands(p.add_subparsers(dest="command", required=True))
-    ns = p.parse_args(argv)
-    try:
-        return int(ns.func(ns))
-    except UserError as exc:
-        print(f"fourcnet: error: {exc}", file=sys.stderr)
-        return 2
+def usage(prog: str, commands: dict[str, tuple[type, Callable, str]] | None = None) -> str:
+    """Return the text of ``fourcnet data --help``: usage and the commands."""
+    commands = COMMANDS if commands is None else commands
+    return "\n".join(
+        [
+            f"usage: {prog} [-h] {{{','.join(commands)}}} ...",
+            "",
+            "Generate or inspect map-prediction datasets.",
+            "",
+            "commands:",
+            *(f"  {name:<11}  {line}" for name, (_, _, line) in commands.items()),
+            "",
+            f"`{prog} COMMAND --help` shows a command's typed flags and their defaults.",
+        ]
+    )
+
+
+def main(
+    argv: list[str],
+    prog: str = "fourcnet data",
+    extra: dict[str, tuple[type, Callable, str]] | None = None,
+) -> int:
+    """Run ``fourcnet data COMMAND ...`` (``argv[0]`` is the command); return the exit code.
+
+    ``extra`` adds commands a higher layer owns (``from-trials`` runs trials, so it lives in
+    `testbed.app.trial_data`), as ``{name: (arguments class, run function, help line)}``.
+    """
+    from testbed.core.cli import parse, usage_error
+
+    commands = {**COMMANDS, **(extra or {})}
+    if not argv or argv[0] in ("-h", "--help"):
+        print(usage(prog, commands))
+        if not argv:
+            usage_error(prog, f"give a command: {', '.join(commands)}")
+        return 0
+    if argv[0] not in commands:
+        usage_error(prog, f"invalid choice {argv[0]!r}; choose a command: {', '.join(commands)}")
+    cls, run, line = commands[argv[0]]
+    args = parse(cls, argv[1:], prog=f"{prog} {argv[0]}", description=line[0].upper() + line[1:])
+    return int(run(args))
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main(sys.argv[1:], "python -m predictor.data.cli"))
+    except UserError as exc:
+        print(f"predictor.data.cli: error: {exc}", file=sys.stderr)
+        sys.exit(2)

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from predictor.data.presets import PRESETS, DataPreset, format_bytes, get_preset
+from predictor.data.presets import DataPreset, format_bytes
 from predictor.data.samples import make_map_samples
 from predictor.data.store import (
     GENERATOR_VERSION,
@@ -85,7 +85,9 @@ def write_shard(
 
 def _regenerate_hint(preset: DataPreset, count: int, seed: int, out: Path) -> str:
     """Return the command (or call) that regenerates this dataset."""
-    if PRESETS.get(preset.name) == preset:
+    from predictor.presets import PRESETS  # here: predictor.presets imports this package
+
+    if preset.name in PRESETS and PRESETS[preset.name].data == preset:
         return (
             f"fourcnet data generate --preset {preset.name} --count {count} --seed {seed} "
             f"--out {out}"
@@ -148,7 +150,10 @@ def generate(
     Workers are spawned processes, so a script calling this with ``workers > 1`` needs the
     usual ``if __name__ == "__main__":`` guard.
     """
-    preset = get_preset(preset) if isinstance(preset, str) else preset
+    if isinstance(preset, str):
+        from predictor.presets import get_preset
+
+        preset = get_preset(preset).data
     count = preset.count if count is None else int(count)
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")

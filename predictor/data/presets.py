@@ -1,10 +1,10 @@
-"""Dataset presets: how big the maps are, how many samples, and what each sample contains.
+"""The data part of a preset: how big the maps are, how many samples, what each one holds.
 
-A preset fixes everything the generator draws from except the seed, so ``(preset, seed)``
-names a dataset exactly; the preset is written into the manifest and read back by the loader.
-The two built-in presets are ``small`` (64 x 64 cells for 15 x 15 m, 10,000 samples: the
-resolution of the model trained on CPU) and ``paper`` (224 x 224 cells, 75,000 samples: the
-paper's D_MT, Section V).
+A `DataPreset` fixes everything the generator draws from except the seed, so ``(preset,
+seed)`` names a dataset exactly; it is written into the manifest and read back by the loader.
+The built-in ones are the ``data`` of `predictor.presets.PRESETS`: ``small`` (64 x 64 cells
+for 15 x 15 m, 10,000 samples: the grid of the models trained on CPU) and ``paper`` (224 x
+224 cells, 75,000 samples: the paper's D_MT, Section V).
 """
 
 from __future__ import annotations
@@ -139,33 +139,6 @@ class DataPreset:
         # each); the manifest also lists the test maps.
         per_shard = 8 * NPY_HEADER_BYTES + 2 * 1024
         return count * self.sample_bytes() + shards * per_shard + 2048 + 8 * self.n_maps(count)
-
-
-PRESETS: dict[str, DataPreset] = {
-    "small": DataPreset(
-        name="small",
-        cells=64,
-        count=10_000,
-        lidar_rays=90,
-        shard_size=400,
-        samples_per_map=8,
-    ),
-    "paper": DataPreset(
-        name="paper",
-        cells=224,
-        count=75_000,
-        lidar_rays=180,
-        shard_size=1000,
-        samples_per_map=4,
-    ),
-}
-
-
-def get_preset(name: str) -> DataPreset:
-    """Return the built-in preset called ``name``; raise ValueError naming the valid ones."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown data preset {name!r}; choose one of {', '.join(PRESETS)}")
-    return PRESETS[name]
 
 
 def format_bytes(n: int) -> str:

@@ -15,9 +15,11 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from predictor.models import ModelPreset, config_dict
+from predictor.models import config_dict
+from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
+from testbed.core.config import ConfigError
 
 TEMPERATURE = 0.07
 
@@ -25,7 +27,7 @@ TEMPERATURE = 0.07
 def clip_loss(zm: torch.Tensor, zt: torch.Tensor, temperature: float = TEMPERATURE) -> torch.Tensor:
     """Return Eq. 7: symmetric InfoNCE of L2-normalised map and trajectory embeddings."""
     logits = zt @ zm.T / temperature
-    target = torch.arange(len(zm))
+    target = torch.arange(len(zm), device=zm.device)
     return 0.5 * (F.cross_entropy(logits, target) + F.cross_entropy(logits.T, target))
 
 
@@ -34,7 +36,7 @@ def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -
     """Return top-1/top-5 retrieval accuracy (trajectory -> map and map -> trajectory).
 
     One sample per map: samples of the same map share its ground truth, so duplicates would
-    tie with the true match.
+    tie with the true match. Runs on the encoders' device.
     """
     rng = np.random.default_rng(seed)
     idx = np.flatnonzero(data.n_robots > 0)
@@ -43,6 +45,8 @@ def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -
         idx = idx[np.sort(first)]
     idx = rng.choice(idx, size=min(n, len(idx)), replace=False)
     b = data.sample(idx, rng, csp=data.trajectories.shape[1] - 1)
+    dev = next(map_enc.parameters()).device
+    b = {k: v.to(dev) for k, v in b.items()}
     map_enc.eval()
     traj_enc.eval()
     zm = torch.cat([map_enc(b["truth"][i : i + 100])[0] for i in range(0, len(idx), 100)])
@@ -50,7 +54,7 @@ def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -
     map_enc.train()
     traj_enc.train()
     sim = zt @ zm.T
-    target = torch.arange(len(idx))
+    target = torch.arange(len(idx), device=dev)
     out = {}
     for name, s in (("traj_to_map", sim), ("map_to_traj", sim.T)):
         rank = (s > s[target, target][:, None]).sum(1)
@@ -63,31 +67,41 @@ def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -
 def train(
     train_data: ArrayData,
     val_data: ArrayData,
-    preset: ModelPreset,
+    preset: Preset,
     cfg: TrainConfig,
     run_dir: Path,
     resume: bool = False,
     progress: bool = True,
 ):
-    """Train both encoders; return ``(traj_encoder, metrics, trainer)``."""
+    """Train both encoders; return ``(traj_encoder, metrics, trainer)``.
+
+    Under several processes each rank draws from its shard of the samples with other robots,
+    and the retrieval metrics are computed on rank 0 alone (empty elsewhere)."""
     torch.manual_seed(cfg.seed)
     map_enc = preset.encoder.build(1)
     traj_enc = preset.encoder.build(1)
     tr = Trainer("cmtp", {"map": map_enc, "traj": traj_enc}, cfg, run_dir)
     if resume:
         tr.resume()
-    pool = np.flatnonzero(train_data.n_robots > 0)
+    pool = tr.shard(np.flatnonzero(train_data.n_robots > 0))
+    if len(pool) < cfg.batch:
+        share = " per process" if tr.dist.active else ""
+        raise ConfigError(
+            f"cmtp: --batch {cfg.batch} is more than the {len(pool)} training samples with "
+            f"other robots{share} (a batch holds distinct samples); lower --batch"
+        )
+    fwd_map, fwd_traj = tr.wrapped["map"], tr.wrapped["traj"]
 
     def step() -> float:
         idx = tr.rng.choice(pool, size=cfg.batch, replace=False)
-        b = train_data.sample(idx, tr.rng)
+        b = tr.to_device(train_data.sample(idx, tr.rng))
         with tr.autocast():
-            zm, _ = map_enc(b["truth"])
-            zt, _ = traj_enc(b["traj"])
+            zm, _ = fwd_map(b["truth"])
+            zt, _ = fwd_traj(b["traj"])
             loss = clip_loss(zm.float(), zt.float())
         return tr.optimise(loss)
 
     tr.run(step, lambda: retrieval(map_enc, traj_enc, val_data, 300), progress)
-    metrics = retrieval(map_enc, traj_enc, val_data, 1000)
+    metrics = retrieval(map_enc, traj_enc, val_data, 1000) if tr.dist.main else {}
     traj_enc.eval()
     return traj_enc, {**metrics, "encoder": config_dict(preset.encoder)}, tr

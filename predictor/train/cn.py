@@ -14,7 +14,8 @@ import numpy as np
 import torch
 from scipy import ndimage, stats
 
-from predictor.models import CNConfig, ModelPreset
+from predictor.models import CNConfig
+from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
 
@@ -33,7 +34,7 @@ def correctness(
 
 def train_cn(
     pm_data: ArrayData,
-    preset: ModelPreset,
+    preset: Preset,
     cfg: TrainConfig,
     run_dir: Path,
     threshold: float = OBSTACLE,
@@ -51,13 +52,13 @@ def train_cn(
     tr = Trainer("cn", {"net": net}, cfg, run_dir)
     if resume:
         tr.resume()
+    pool, fwd = tr.shard(np.arange(len(pm_data))), tr.wrapped["net"]
 
     def step() -> float:
-        idx = tr.rng.integers(0, len(pm_data), cfg.batch)
-        b = pm_data.sample(idx, tr.rng)
+        b = tr.to_device(pm_data.sample(tr.draw(pool, cfg.batch), tr.rng))
         target = correctness(b["predicted"], b["truth"], threshold)
         with tr.autocast():
-            conf = net(torch.cat([b["predicted"], b["traj"], b["mask"]], 1)).float()
+            conf = fwd(torch.cat([b["predicted"], b["traj"], b["mask"]], 1)).float()
             loss = ((conf - target) ** 2).mean()
         return tr.optimise(loss)
 
@@ -83,17 +84,19 @@ def cn_metrics(net, data: ArrayData, threshold: float = OBSTACLE, n: int = 300) 
 
     AUROC of (1 - confidence) against "the prediction is wrong" on unobserved cells, next to
     the same AUROC for a confidence-free baseline: distance to the nearest observed cell.
+    The network runs on its own device; the figures are computed on the CPU.
     """
     idx = np.arange(min(n, len(data)))
     b = data.sample(idx, np.random.default_rng(0), csp=data.trajectories.shape[1] - 1)
     target = correctness(b["predicted"], b["truth"], threshold)
+    dev = next(net.parameters()).device
     conf = torch.cat(
         [
             net(
                 torch.cat(
                     [b["predicted"][i : i + 50], b["traj"][i : i + 50], b["mask"][i : i + 50]], 1
-                )
-            )
+                ).to(dev)
+            ).cpu()
             for i in range(0, len(idx), 50)
         ]
     )

@@ -11,19 +11,21 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from predictor.consistency import ct_loss, ema_update, mu_schedule, n_schedule
 from predictor.forward import mpn_cond, reg_forward, to_signed
 from predictor.losses import make_loss
-from predictor.models import ModelPreset, MPNConfig
+from predictor.models import MPNConfig
+from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
 
 
 def train_mpn(
     train_data: ArrayData,
-    preset: ModelPreset,
+    preset: Preset,
     mcfg: MPNConfig,
     traj_enc,
     cfg: TrainConfig,
@@ -45,27 +47,26 @@ def train_mpn(
     tr = Trainer("mpn", {"online": online}, cfg, run_dir, extra_state={"target": target})
     if resume:
         tr.resume()
-    traj_enc.eval()
-
-    def progress_fraction() -> float:
-        # The N(k) / mu(k) curriculum runs over the whole budget: steps, or wall minutes when
-        # a time limit is set, whichever ends first.
-        frac = tr.step / cfg.steps
-        if cfg.max_minutes > 0:
-            frac = max(frac, tr.elapsed() / (60 * cfg.max_minutes))
-        return min(frac, 1.0)
+    traj_enc.eval().to(tr.device)
+    if reg_net is not None:
+        reg_net.eval().to(tr.device)
+    if isinstance(distance, torch.nn.Module):  # Eq. 13's perceptual network
+        distance.to(tr.device)
+    pool, fwd = tr.shard(np.arange(len(train_data))), tr.wrapped["online"]
 
     def step() -> float:
-        idx = tr.rng.integers(0, len(train_data), cfg.batch)
-        b = train_data.sample(idx, tr.rng)
+        b = tr.to_device(train_data.sample(tr.draw(pool, cfg.batch), tr.rng))
         with torch.no_grad():
             _, tokens = traj_enc(b["traj"])
             prior = reg_forward(reg_net, traj_enc, b) if mcfg.prior else None
-        frac = progress_fraction()
+        # The N(k) / mu(k) curriculum runs over the whole budget: steps, or wall minutes when
+        # a time limit is set, whichever ends first (the same on every rank, so the EMA
+        # targets stay equal).
+        frac = tr.progress()
         n_bound = n_schedule(round(1000 * frac), 1000)
         with tr.autocast():
             value = ct_loss(
-                online,
+                fwd,
                 target,
                 to_signed(b["truth"]),
                 mpn_cond(b, prior),

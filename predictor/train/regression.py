@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from predictor.forward import obstacle_logits, reg_forward
-from predictor.models import ModelPreset
+from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
 
@@ -26,7 +26,7 @@ def _train_unet(
     name: str,
     loss_fn,
     train_data: ArrayData,
-    preset: ModelPreset,
+    preset: Preset,
     traj_enc,
     cfg: TrainConfig,
     run_dir: Path,
@@ -40,14 +40,15 @@ def _train_unet(
     net = preset.reg.build(traj_enc.token_dim)
     if init is not None:
         net.load_state_dict(init.state_dict())
-    traj_enc.eval()
     tr = Trainer(name, {"net": net}, cfg, run_dir)
+    traj_enc.eval().to(tr.device)
     if resume:
         tr.resume()
+    pool, fwd = tr.shard(np.arange(len(train_data))), tr.wrapped["net"]
 
     def step() -> float:
-        idx = tr.rng.integers(0, len(train_data), cfg.batch)
-        return tr.optimise(loss_fn(net, train_data.sample(idx, tr.rng), tr.autocast))
+        b = tr.to_device(train_data.sample(tr.draw(pool, cfg.batch), tr.rng))
+        return tr.optimise(loss_fn(fwd, b, tr.autocast))
 
     tr.run(step, progress=progress)
     net.eval()
@@ -56,7 +57,7 @@ def _train_unet(
 
 def train_reg(
     train_data: ArrayData,
-    preset: ModelPreset,
+    preset: Preset,
     traj_enc,
     cfg: TrainConfig,
     run_dir: Path,
@@ -96,7 +97,7 @@ def random_windows(
 
 def train_aem(
     train_data: ArrayData,
-    preset: ModelPreset,
+    preset: Preset,
     traj_enc,
     cfg: TrainConfig,
     run_dir: Path,
@@ -106,25 +107,24 @@ def train_aem(
 ):
     """Train AEM (or T-AEM with ``trajectory``); return ``(net, trainer)``."""
     torch.manual_seed(cfg.seed)
-    acfg = preset.aem
-    embed_dim = preset.encoder.embed_dim if trajectory else 0
-    net = type(acfg)(acfg.window, acfg.width, trajectory).build(embed_dim)
+    acfg = preset.weights_config("taem" if trajectory else "aem")
+    net = acfg.build(preset.encoder.embed_dim)  # the embedding is used with trajectory only
     tr = Trainer("taem" if trajectory else "aem", {"net": net}, cfg, run_dir)
     if resume:
         tr.resume()
-    traj_enc.eval()
+    traj_enc.eval().to(tr.device)
+    pool, fwd = tr.shard(np.arange(len(train_data))), tr.wrapped["net"]
 
     def step() -> float:
-        idx = tr.rng.integers(0, len(train_data), cfg.batch)
-        b = train_data.sample(idx, tr.rng)
+        b = train_data.sample(tr.draw(pool, cfg.batch), tr.rng)
         emb = None
         if trajectory:
             with torch.no_grad():
-                emb, _ = traj_enc(b["traj"])
-        w = random_windows(b, acfg.window, tr.rng)
+                emb, _ = traj_enc(tr.to_device({"traj": b["traj"]})["traj"])
+        w = tr.to_device(random_windows(b, acfg.window, tr.rng))  # crops on the CPU
         target = 1 - w["mask"]
         with tr.autocast():
-            pred = net(torch.cat([w["observed"], target], 1), emb).float()
+            pred = fwd(torch.cat([w["observed"], target], 1), emb).float()
             loss = masked_mse(pred, w["truth"], target)
         return tr.optimise(loss)
 
@@ -147,7 +147,7 @@ def bce_dice(logits: torch.Tensor, target: torch.Tensor, region: torch.Tensor) -
 
 def train_obstacle_head(
     train_data: ArrayData,
-    preset: ModelPreset,
+    preset: Preset,
     traj_enc,
     cfg: TrainConfig,
     run_dir: Path,

@@ -1,159 +1,100 @@
-"""The ``fourcnet`` command: run a trial, open its recording.
+"""The ``fourcnet`` command: a table of subcommands, each parsed from its own typed arguments.
 
-Every TrialConfig field is a flag (nested fields joined by dashes: ``--terrain-size 30,30``,
-``--sim-comms-csp 0.5``); ``--config FILE.toml`` reads the same fields from TOML, and flags
-override the file.
+``fourcnet --help`` lists the table without importing any command; ``fourcnet CMD ...``
+imports only CMD's module and calls its ``main(argv, prog)``, whose flags come from a frozen
+arguments dataclass through `testbed.core.cli.parse` (tyro). Errors are one line on stderr:
+a user error (ConfigError, UserError) exits with 2, a run that could not finish (RunFailed)
+with 1, Ctrl-C with 130; a misspelt command or flag exits with 2 naming the closest one.
 """
 
 from __future__ import annotations
 
-import argparse
 import difflib
+import importlib
 import sys
-from pathlib import Path
-from typing import Any, NoReturn
+from dataclasses import dataclass
 
-from testbed.core.config import (
-    ConfigError,
-    RunFailed,
-    UserError,
-    add_flags,
-    collect_flags,
-    load_toml,
-    merge,
-)
+from testbed.core.config import ConfigError, RunFailed, UserError
 
 
-def _trial_config(ns: argparse.Namespace) -> Any:
-    from testbed.app.trial import TrialConfig
-    from testbed.app.worlds import trial_config
+@dataclass(frozen=True)
+class Command:
+    """One ``fourcnet`` subcommand: its name, one-line help and ``module:function`` entry."""
 
-    data: dict[str, Any] = {}
-    if ns.config is not None:
-        data = load_toml(Path(ns.config), "--config")
-        data.pop("trials", None)
-    data = merge(data, collect_flags(ns, TrialConfig))
-    return trial_config(data)
+    name: str
+    """What follows ``fourcnet`` on the command line."""
+    help: str
+    """One line for ``fourcnet --help``."""
+    entry: str
+    """``package.module:function``; the function takes ``(argv, prog)`` and returns the exit
+    code."""
 
 
-def _cmd_run(ns: argparse.Namespace) -> int:
-    from testbed.app.trial import Trial
-    from testbed.core.runio import check_run_folder, ensure_dir
+COMMANDS: tuple[Command, ...] = (
+    Command("run", "run one exploration trial (default: 15 x 15 m, 3 robots)",
+            "testbed.app.run_cli:main"),
+    Command("view", "open a run's recording in the rerun viewer", "testbed.app.view_cli:main"),
+    Command("study", "run a study file's grid of trials (paper Table II): resumable, local or "
+            "Ray", "testbed.app.study:main"),
+    Command("train", "train a network (cmtp, reg, mpn, cn, aem, taem, obstacle = 4cnet's head)",
+            "predictor.train.cli:main"),
+    Command("data", "generate or inspect map-prediction datasets (generate, from-trials, "
+            "predicted, info)", "testbed.app.trial_data:main_data"),
+    Command("eval", "evaluate predictors on a dataset split (paper Table I)",
+            "predictor.eval_cli:main_eval"),
+    Command("build-db", "build the DB baseline's map database", "predictor.eval_cli:main_build_db"),
+    Command("serve", "serve a world over Zenoh with ROS 2 messages (hardware-in-the-loop "
+            "stand-in)", "testbed.app.bridge.cli:main_serve"),
+    Command("robot", "run one robot's 4CNet-E stack against `fourcnet serve`",
+            "testbed.app.bridge.cli:main_robot"),
+)  # fmt: skip
 
-    cfg = _trial_config(ns)
-    # Refuse before building the world: a complete run is kept unless --overwrite, and a run
-    # another process is writing is left to it.
-    ensure_dir(Path(ns.out), "--out")
-    check_run_folder(Path(ns.out) / cfg.study / cfg.trial_id, overwrite=ns.overwrite)
-    trial = Trial(cfg, out_root=Path(ns.out), viewer=ns.viewer)
-    print(
-        f"trial {cfg.trial_id}: {cfg.robots} robots, {cfg.terrain.size[0]:g} x "
-        f"{cfg.terrain.size[1]:g} m, predictor {cfg.predictor}, budget {cfg.budget} "
-        f"({trial.budget:.1f} per robot), seed {cfg.seed}"
-    )
-    summary = trial.run(progress=not ns.no_progress, overwrite=ns.overwrite)
-    print(
-        f"team coverage {summary['team_coverage']:.1f}% in {summary['sim_time']:.1f} s simulated"
-        f" ({summary['wall_time']:.1f} s wall, {summary['real_time_factor']:.1f}x real time), "
-        f"contacts {summary['contacts_total']}"
-    )
-    for r in summary["robots"]:
+
+def usage() -> str:
+    """Return the text of ``fourcnet --help``: usage and the table of subcommands."""
+    width = max(len(c.name) for c in COMMANDS)
+    lines = [
+        "usage: fourcnet [-h] COMMAND ...",
+        "",
+        "MuJoCo multi-robot exploration testbed with a learned map predictor (4CNet-E).",
+        "",
+        "commands:",
+        *(f"  {c.name:<{width}}  {c.help}" for c in COMMANDS),
+        "",
+        "`fourcnet COMMAND --help` shows a command's typed flags and their defaults.",
+    ]
+    return "\n".join(lines)
+
+
+def _dispatch(argv: list[str]) -> int:
+    """Run the subcommand named by ``argv[0]`` with the rest of ``argv``."""
+    if not argv:
+        print(usage(), file=sys.stderr)
+        raise SystemExit(2)
+    if argv[0] in ("-h", "--help"):
+        print(usage())
+        raise SystemExit(0)  # as every subcommand's --help does
+    name, rest = argv[0], argv[1:]
+    by_name = {c.name: c for c in COMMANDS}
+    if name not in by_name:
+        close = difflib.get_close_matches(name, sorted(by_name), 1, 0.6)
+        hint = f" (did you mean {close[0]}?)" if close else ""
         print(
-            f"  {r['name']}: coverage {r['coverage']:.1f}%, energy {r['energy_used']:.1f}/"
-            f"{r['energy_budget']:.1f}, distance {r['distance']:.1f} m, "
-            f"exchanges {r['exchanges']}"
+            f"fourcnet: error: invalid choice {name!r}: choose a command from "
+            f"{', '.join(by_name)}{hint}; see `fourcnet --help`",
+            file=sys.stderr,
         )
-    print(f"summary:   {trial.run_dir / 'summary.json'}")
-    if cfg.record:
-        print(
-            f"recording: {trial.run_dir / 'recording.rrd'}   (open it: fourcnet view "
-            f"{trial.run_dir})"
-        )
-    return 0
-
-
-def _cmd_view(ns: argparse.Namespace) -> int:
-    from testbed.app.viewer import view
-
-    return view(Path(ns.target), web=ns.web, port=ns.port)
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser (its subcommands inherit the class) whose errors are one line: the
-    problem, the closest flag for a misspelt one, and where the help is; exit code 2."""
-
-    def error(self, message: str) -> NoReturn:
-        """Print ``<prog>: error: <message>`` on one line and exit with code 2."""
-        hint = ""
-        if message.startswith("unrecognized arguments: "):
-            given = message.split(": ", 1)[1].split()[0].split("=")[0]
-            close = difflib.get_close_matches(given, sorted(_option_strings(self)), 1, 0.75)
-            hint = f" (did you mean {close[0]}?)" if close else ""
-        self.exit(2, f"{self.prog}: error: {message}{hint}; see `{self.prog} --help`\n")
-
-
-def _option_strings(parser: argparse.ArgumentParser) -> set[str]:
-    """Return every --flag of ``parser`` and of its subcommands."""
-    out: set[str] = set()
-    for action in parser._actions:
-        out.update(o for o in action.option_strings if o.startswith("--"))
-        if isinstance(action, argparse._SubParsersAction):
-            for sub in set(action.choices.values()):
-                out |= _option_strings(sub)
-    return out
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser of the ``fourcnet`` command."""
-    from testbed.app.trial import TrialConfig
-
-    p = OneLineParser(prog="fourcnet", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
-    run = sub.add_parser(
-        "run",
-        help="run one exploration trial (default: 15 x 15 m, 3 robots)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    run.add_argument("--config", default=None, help="TOML file of TrialConfig fields")
-    run.add_argument("--out", default="runs/out", help="root of run folders")
-    run.add_argument("--viewer", action="store_true", help="stream live to a rerun viewer")
-    run.add_argument("--no-progress", action="store_true", help="no progress bar")
-    run.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="replace a complete run of the same trial id (the old folder stays until the "
-        "new run finishes)",
-    )
-    add_flags(run, TrialConfig)
-    run.set_defaults(func=_cmd_run)
-    view = sub.add_parser("view", help="open a run's recording in the rerun viewer")
-    view.add_argument("target", help="run folder or .rrd file")
-    view.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1")
-    view.add_argument("--port", type=int, default=9090, help="web viewer port")
-    view.set_defaults(func=_cmd_view)
-    from predictor.train.cli import add_train_commands
-
-    add_train_commands(sub)
-    from predictor.data.cli import add_data_commands
-
-    add_data_commands(sub)
-    from predictor.eval_cli import add_eval_command
-
-    add_eval_command(sub)
-    from testbed.app.study import add_study_command
-
-    add_study_command(sub)
-    from testbed.app.bridge.cli import add_bridge_commands
-
-    add_bridge_commands(sub)
-    return p
+        raise SystemExit(2)
+    module, _, function = by_name[name].entry.partition(":")
+    fn = getattr(importlib.import_module(module), function)
+    return int(fn(rest, prog=f"fourcnet {name}"))
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit code."""
-    ns = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        return int(ns.func(ns))
+        return _dispatch(argv)
     except ConfigError as exc:
         _say("config error", exc)
         return 2

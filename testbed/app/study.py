@@ -33,7 +33,9 @@ import traceback
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+import tyro
 
 from testbed.core.config import ConfigError, load_toml, merge
 
@@ -758,13 +760,40 @@ def run_study(
 # -- command line ----------------------------------------------------------------------------
 
 
-def _cmd_study(ns: Any) -> int:
+@dataclass(frozen=True)
+class StudyArgs:
+    """Expand the grid of a study TOML file, skip finished trials, run the rest and write
+    results.csv, table.md and plots to OUT/<name>/."""
+
+    file: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="FILE")]
+    """Study TOML file (e.g. runs/table2.toml)."""
+    only: Annotated[
+        tuple[str, ...], tyro.conf.UseAppendAction, tyro.conf.arg(metavar="AXIS=V1,V2")
+    ] = ()
+    """Run only these values of a grid axis (repeatable: --only predictor=npe,4cnet --only
+    seed=0)."""
+    out: Path = Path("runs/out")
+    """Root of the study folders."""
+    workers: int = max(1, os.cpu_count() or 1)
+    """Local worker processes (1 = run in this process)."""
+    ray: str | None = None
+    """Run trials as Ray tasks: 'auto' (a running cluster or a new local one) or a cluster
+    address."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+def main(argv: list[str], prog: str = "fourcnet study") -> int:
+    """Run ``fourcnet study``; return the exit code (130 when interrupted)."""
     import signal
 
-    study = load_study(Path(ns.file))
-    only = parse_only(ns.only or [])
-    if ns.workers < 1:
-        raise ConfigError(f"--workers {ns.workers}: give at least 1")
+    from testbed.core.cli import parse
+
+    args = parse(StudyArgs, argv, prog, StudyArgs.__doc__)
+    study = load_study(args.file)
+    only = parse_only(args.only)
+    if args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: give at least 1")
     previous = signal.getsignal(signal.SIGTERM)
 
     def _term(signum: int, frame: Any) -> None:
@@ -772,11 +801,11 @@ def _cmd_study(ns: Any) -> int:
 
     signal.signal(signal.SIGTERM, _term)  # a kill runs the same cleanup as Ctrl-C
     try:
-        run = run_study(study, Path(ns.out), only, workers=ns.workers, ray=ns.ray,
-                        progress=not ns.no_progress)
+        run = run_study(study, args.out, only, workers=args.workers, ray=args.ray,
+                        progress=args.progress)
     except KeyboardInterrupt:
         print(f"fourcnet study: interrupted; finished trials are kept in "
-              f"{Path(ns.out) / study.name}; rerun the same command to resume")
+              f"{args.out / study.name}; rerun the same command to resume")
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -786,25 +815,3 @@ def _cmd_study(ns: Any) -> int:
     for name in ("results.csv", "table.md"):
         print(f"  {run.folder / name}")
     return 0
-
-
-def add_study_command(sub: Any) -> None:
-    """Add ``fourcnet study`` to the ``fourcnet`` subparsers ``sub``."""
-    p = sub.add_parser(
-        "study",
-        help="run a study file's grid of trials (paper Table II): resumable, local or Ray",
-        description="Expand the grid of a study TOML file, skip finished trials, run the rest "
-        "and write results.csv, table.md and plots to OUT/<name>/.",
-    )
-    p.add_argument("file", help="study TOML file (e.g. runs/table2.toml)")
-    p.add_argument("--only", action="append", metavar="AXIS=V1,V2",
-                   help="run only these values of a grid axis (repeatable)")
-    p.add_argument("--out", default="runs/out", help="root of study folders")
-    p.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 1)),
-                   help="local worker processes (1 = run in this process)")
-    p.add_argument("--ray", default=None, metavar="auto|ADDRESS",
-                   help="run trials as Ray tasks: 'auto' (running cluster or a new local one) "
-                   "or a cluster address")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_study)
-

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -41,15 +42,16 @@ class TrialConfig:
     """Trial seed: terrain, starts, sensing noise and radio dropout all derive from it."""
     robots: int = 3
     """Team size."""
-    layout: str = "opposite"
+    layout: Literal["opposite", "center", "random"] = "opposite"
     """Start layout (paper Fig. 8b): opposite, center or random (>= 3 m apart)."""
-    budget: str = "medium"
+    budget: Literal["low", "medium", "high"] = "medium"
     """Energy budget level: low, medium or high (see budget_for)."""
     budget_energy: float | None = None
     """Explicit per-robot energy budget (Eq. 1 units), overriding `budget`; None = use level."""
     predictor: str = "4cnet"
-    """Map predictor by name: 4cnet (shipped weights), 4cnet-nocn, 4cnet-paper, unet-reg,
-    aem, taem, npe, oracle, inpaint, inpaint-ns, db."""
+    """Map predictor by name: 4cnet (shipped weights: prior, obstacle head, CN), 4cnet-nocn,
+    4cnet-cm (with the consistency MPN), 4cnet-paper, unet-reg, aem, taem, npe, oracle,
+    inpaint, inpaint-ns, db."""
     max_time: float = 600.0
     """Simulated seconds after which the trial stops even if budgets remain."""
     plan_period: float = 1.0
@@ -58,6 +60,10 @@ class TrialConfig:
     """Seconds between map images and metrics rows in the recording and metrics.jsonl."""
     record: bool = True
     """Write recording.rrd (rerun) into the run folder."""
+    device: str = "cpu"
+    """Where a learned predictor's networks run: cpu, cuda, cuda:N or auto (CUDA when
+    available). Not part of the trial id: a trial's result does not depend on it beyond
+    floating-point rounding."""
     terrain: TerrainConfig = TerrainConfig()
     """The generated world."""
     sim: SimConfig = SimConfig()
@@ -140,9 +146,20 @@ class Trial:
     """A running trial; ``run()`` executes it to the end and writes the run folder."""
 
     def __init__(
-        self, cfg: TrialConfig, out_root: Path = Path("runs/out"), viewer: bool = False
+        self,
+        cfg: TrialConfig,
+        out_root: Path = Path("runs/out"),
+        viewer: bool = False,
+        on_plan: Callable[..., None] | None = None,
     ) -> None:
+        """Build the world, team and predictor of ``cfg``.
+
+        ``on_plan(trial, active, observed, mask, trajectories)``, if given, observes every
+        planning cycle's predictor inputs (world grid, one row per active robot) before the
+        call; it must not change them (`testbed.app.trial_data` samples datasets this way).
+        """
         self.cfg = cfg
+        self.on_plan = on_plan
         self.run_dir = Path(out_root) / cfg.study / cfg.trial_id
         self.viewer = viewer
         ss = np.random.SeedSequence([cfg.seed, 0x7121A1])
@@ -157,7 +174,11 @@ class Trial:
         self.planner_config = planner_cfg
         self.policies = [ExplorationPolicy(planner_cfg) for _ in range(cfg.robots)]
         self.predictor = registry.make(
-            cfg.predictor, self.terrain.grid, resolution=self.terrain.grid.resolution, seed=cfg.seed
+            cfg.predictor,
+            self.terrain.grid,
+            resolution=self.terrain.grid.resolution,
+            seed=cfg.seed,
+            device=cfg.device,
         )
         self.last_prediction: list[Any] = [None] * cfg.robots
         self.plan_calls = 0
@@ -173,6 +194,8 @@ class Trial:
         obs = np.stack([sim.maps[i].image() for i in active])
         mask = np.stack([sim.maps[i].observed for i in active])
         traj = np.stack([sim.comms.images[i] for i in active])
+        if self.on_plan is not None:
+            self.on_plan(self, active, obs, mask, traj)
         t0 = time.perf_counter()
         pred = self.predictor.predict(obs, mask, traj)
         t1 = time.perf_counter()

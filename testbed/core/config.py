@@ -1,25 +1,21 @@
-"""Config plumbing: frozen dataclasses with field docstrings, built from dicts, TOML or flags.
+"""Config plumbing: frozen dataclasses with field docstrings, built from dicts and TOML.
 
 Every component's config is a frozen dataclass whose fields carry a string literal right
-under them (the field's docstring, with units). This module reads those docstrings (for
-``--help``), builds a config from a mapping with errors that name the unknown or invalid
-field, and turns configs into argparse flags and back.
+under them (the field's docstring, with units; `testbed.core.cli` turns them into ``--help``).
+This module builds a config from a mapping (a TOML file, a run folder's JSON) with errors
+that name the unknown key or the field of a wrong-typed or invalid value, and holds the
+error types every command maps to exit codes.
 """
 
 from __future__ import annotations
 
-import argparse
-import ast
 import dataclasses
-import inspect
 import math
 import numbers
-import textwrap
 import tomllib
 import types
 import typing
 from collections.abc import Mapping
-from functools import cache
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -45,44 +41,49 @@ class ConfigError(UserError, ValueError):
     """A config value or key is wrong; the message names the field and the fix."""
 
 
-@cache
-def field_docs(cls: type) -> dict[str, str]:
-    """Return ``{field name: docstring}`` read from the string literals under each field."""
-    docs: dict[str, str] = {}
-    for klass in reversed(cls.__mro__):
-        if not dataclasses.is_dataclass(klass):
-            continue
-        try:
-            src = textwrap.dedent(inspect.getsource(klass))
-        except (OSError, TypeError):
-            continue
-        body = ast.parse(src).body[0].body  # type: ignore[attr-defined]
-        for prev, node in zip(body, body[1:], strict=False):
-            if (
-                isinstance(prev, ast.AnnAssign)
-                and isinstance(prev.target, ast.Name)
-                and isinstance(node, ast.Expr)
-                and isinstance(node.value, ast.Constant)
-                and isinstance(node.value.value, str)
-            ):
-                docs[prev.target.id] = " ".join(node.value.value.split())
-    return docs
+_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
 
 
-def _resolved_types(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+def _type_name(tp: Any) -> str:
+    """Return how a message names values of type ``tp`` ("an integer", "one of a, b")."""
+    if typing.get_origin(tp) is typing.Literal:
+        return "one of " + ", ".join(str(a) for a in typing.get_args(tp))
+    if typing.get_origin(tp) is tuple:
+        return "a list"
+    if dataclasses.is_dataclass(tp):
+        return f"a table of {tp.__name__} fields"
+    return _NAMES.get(tp, getattr(tp, "__name__", str(tp)))
 
 
 def _coerce(cls: type, name: str, tp: Any, value: Any) -> Any:
-    """Return ``value`` converted to the field type ``tp``; raise ConfigError naming the field."""
+    """Return ``value`` checked against (and converted to) the field type ``tp``.
+
+    TOML and JSON carry types, so a value of the wrong type (a string for a number, a number
+    for a choice, a float for an integer) is a ConfigError naming ``cls.name``, the type
+    expected and the value given. Integers pass for floats; lists become tuples.
+    """
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     where = f"{cls.__name__}.{name}"
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        non_none = [a for a in args if a is not type(None)]
-        return _coerce(cls, name, non_none[0], value)
+        options = [a for a in args if a is not type(None)]
+        if len(options) == 1:
+            return _coerce(cls, name, options[0], value)
+        for option in options:
+            try:
+                return _coerce(cls, name, option, value)
+            except ConfigError:
+                continue
+        expected = " or ".join(_type_name(a) for a in options)
+        raise ConfigError(f"{where}: expected {expected}, got {value!r}")
+    if origin is typing.Literal:
+        if isinstance(value, bool) or value not in args or not isinstance(value, str | int):
+            raise ConfigError(
+                f"{where} = {value!r}; choose one of {', '.join(str(a) for a in args)}"
+            )
+        return value
     if dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
@@ -90,8 +91,6 @@ def _coerce(cls: type, name: str, tp: Any, value: Any) -> Any:
             raise ConfigError(f"{where}: expected a table of {tp.__name__} fields, got {value!r}")
         return from_dict(tp, value, prefix=f"{where}.")
     if origin is tuple:
-        if isinstance(value, str):
-            value = [v for v in value.replace(",", " ").split() if v]
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{where}: expected a list, got {value!r}")
         if len(args) == 2 and args[1] is Ellipsis:
@@ -100,30 +99,20 @@ def _coerce(cls: type, name: str, tp: Any, value: Any) -> Any:
             raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}: {value!r}")
         return tuple(_coerce(cls, name, a, v) for a, v in zip(args, value, strict=True))
     if tp is bool:
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, str) and value.lower() in ("1", "true", "yes", "on"):
-            return True
-        if isinstance(value, str) and value.lower() in ("0", "false", "no", "off"):
-            return False
-        raise ConfigError(f"{where}: expected true/false, got {value!r}")
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int | str | float):
+        if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        try:
-            f = float(value)
-        except ValueError:
-            raise ConfigError(f"{where}: expected an integer, got {value!r}") from None
-        if not math.isfinite(f) or f != int(f):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        return int(f)
+        return int(value)
     if tp is float:
-        if isinstance(value, bool):
+        if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
         try:
             f = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{where}: expected a number, got {value!r}") from None
+        except OverflowError:
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}") from None
         if not math.isfinite(f):
             raise ConfigError(f"{where}: expected a finite number, got {value!r}")
         return f
@@ -131,6 +120,10 @@ def _coerce(cls: type, name: str, tp: Any, value: Any) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected a string, got {value!r}")
         return value
+    if tp is Path:
+        if not isinstance(value, str | Path):
+            raise ConfigError(f"{where}: expected a path, got {value!r}")
+        return Path(value)
     return value
 
 
@@ -162,7 +155,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
             f"unknown config key {prefix}{unknown[0]!s} for {cls.__name__}; "
             f"valid keys: {', '.join(sorted(names))}"
         )
-    hints = _resolved_types(cls)
+    hints = typing.get_type_hints(cls)
     kwargs = {k: _coerce(cls, k, hints[k], v) for k, v in data.items()}
     try:
         return cls(**kwargs)  # type: ignore[return-value]
@@ -195,11 +188,12 @@ def check_range(
     hi: float | None = None,
     *,
     lo_open: bool = False,
+    integer: bool = False,
 ) -> None:
     """Raise ConfigError naming ``cls_name.name`` when ``value`` lies outside ``[lo, hi]``.
 
     NaN, infinities and non-numbers are always outside (``nan <= lo`` is False, so a plain
-    comparison would let NaN through).
+    comparison would let NaN through); with ``integer``, so is every non-integer.
     """
     lo_s = "-inf" if lo is None else f"{lo}"
     hi_s = "inf" if hi is None else f"{hi}"
@@ -211,6 +205,10 @@ def check_range(
     if not math.isfinite(value):
         raise ConfigError(
             f"{cls_name}.{name} = {value!r} is not a finite number; allowed {br}{lo_s}, {hi_s}]"
+        )
+    if integer and not isinstance(value, numbers.Integral):
+        raise ConfigError(
+            f"{cls_name}.{name} = {value!r} is not an integer; allowed {br}{lo_s}, {hi_s}]"
         )
     bad = (lo is not None and (value <= lo if lo_open else value < lo)) or (
         hi is not None and value > hi
@@ -225,43 +223,6 @@ def check_choice(cls_name: str, name: str, value: str, choices: tuple[str, ...])
     """Raise ConfigError naming the field when ``value`` is not one of ``choices``."""
     if value not in choices:
         raise ConfigError(f"{cls_name}.{name} = {value!r}; choose one of {', '.join(choices)}")
-
-
-def _flag_name(path: str) -> str:
-    return "--" + path.replace("_", "-").replace(".", "-")
-
-
-def add_flags(parser: argparse.ArgumentParser, cls: type, prefix: str = "") -> None:
-    """Add one ``--flag`` per (nested) field of ``cls``; defaults are None (= keep config)."""
-    hints = _resolved_types(cls)
-    docs = field_docs(cls)
-    for f in dataclasses.fields(cls):
-        tp = hints[f.name]
-        path = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(tp):
-            add_flags(parser, tp, prefix=f"{path}.")
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else None
-        help_ = f"{docs.get(f.name, '')} (default: {default})".replace("%", "%%")
-        parser.add_argument(_flag_name(path), dest=path, default=None, metavar="V", help=help_)
-
-
-def collect_flags(ns: argparse.Namespace, cls: type, prefix: str = "") -> dict[str, Any]:
-    """Return the nested override dict of every flag of ``cls`` given on the command line."""
-    hints = _resolved_types(cls)
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        path = f"{prefix}{f.name}"
-        tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
-            sub = collect_flags(ns, tp, prefix=f"{path}.")
-            if sub:
-                out[f.name] = sub
-        else:
-            v = getattr(ns, path, None)
-            if v is not None:
-                out[f.name] = v
-    return out
 
 
 def merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:

@@ -10,6 +10,7 @@ obstacle when its centre lies inside any piece), so map and physics agree.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal, get_args
 
 import numpy as np
 import trimesh
@@ -18,7 +19,8 @@ from scipy.spatial import ConvexHull
 from testbed.core.config import ConfigError, check_range
 from testbed.core.maps import OBSTACLE_HEIGHT
 
-KINDS = ("bush", "trees", "bed", "hedge", "plot", "grove")
+Kind = Literal["bush", "trees", "bed", "hedge", "plot", "grove"]
+KINDS: tuple[str, ...] = get_args(Kind)
 SPARSE_KINDS = ("bush", "trees", "bed")  # the default (sparse) world's kinds
 
 
@@ -38,7 +40,7 @@ class ObstacleConfig:
     the planner's inflated map (robot_radius 0.3 m on each side) stays open at >= 0.7."""
     border: float = 0.4
     """Free margin in metres kept along the world edge (>= min_gap keeps a path along it)."""
-    kinds: tuple[str, ...] = SPARSE_KINDS
+    kinds: tuple[Kind, ...] = SPARSE_KINDS
     """Obstacle kinds to draw from: bush (lobed blob), trees (trunk cluster), bed (long bent
     bed), hedge (long straight, L- or U-shaped row), plot (rectangular flower beds in rows,
     some joined into dead-end combs), grove (ring of trunks around a pocket with one way in)."""

@@ -1,8 +1,9 @@
 """The MuJoCo world: tiled heightfield terrain, obstacle meshes and N namespaced Jackals.
 
-Composition uses dm-control's MJCF library (an arena root, robots attached as namespaced
-entities ``robot0/...``, name-bound access through ``physics.bind``) and its ``Physics``
-wrapper; stepping and ray casting call MuJoCo directly on the wrapped model for speed.
+Composition uses dm-control: an `Arena` entity holds the terrain, obstacles and walls,
+`testbed.world.jackal.Jackal` entities attach to it with free joints (namespaced
+``robot0/...``), and every id comes from binding an MJCF element (``physics.bind``), never from
+a name. Stepping and ray casting call MuJoCo directly on the wrapped model for speed.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from dm_control import mjcf
+from dm_control import composer, mjcf
 
 from testbed.core.config import ConfigError, RunFailed, check_range
 from testbed.world.jackal import WHEEL_RADIUS, DriveConfig, Jackal, quat_yaw, yaw_quat
@@ -49,8 +50,9 @@ class WorldConfig:
     settle_time: float = 0.3
     """Seconds simulated with zero commands after placing robots, so they rest on the terrain."""
     rangefinder_ring: bool = False
-    """Keep the MJCF's ring of rangefinder sites and sensors in the compiled world. Trials cast
-    the same beams with mj_multiRay (cheaper), so it is off unless comparing the two."""
+    """Give every robot a ring of MuJoCo rangefinder sensors, one per LiDAR beam, read by
+    ``World.rangefinder_ranges``. Trials cast the same beams with mj_multiRay (cheaper), so it
+    is off unless comparing the two."""
     walls: bool = True
     """Fence the world with 0.7 m walls just outside its extent so robots cannot drive off."""
     drive: DriveConfig = DriveConfig()
@@ -65,8 +67,29 @@ class WorldConfig:
         check_range(n, "settle_time", self.settle_time, 0.0, 10.0)
 
 
+class Arena(composer.Arena):
+    """The world's MJCF root as a dm-control arena: options, light, and what robots attach to.
+
+    Not dm-control's default arena file: its elliptic cones and noslip iterations would change
+    the calibrated drive dynamics.
+    """
+
+    def _build(self, name: str = "fourcnet_world", timestep: float = 0.002, memory_mb: int = 16):
+        """Create an empty world with the physics options every trial uses."""
+        root = mjcf.RootElement(model=name)
+        root.option.timestep = timestep
+        root.option.integrator = "implicitfast"
+        root.size.memory = f"{memory_mb}M"
+        root.visual.headlight.ambient = [0.4, 0.4, 0.4]
+        root.worldbody.add("light", pos=[0, 0, 10], dir=[0, 0, -1], directional=True)
+        self._mjcf_root = root
+
+
 def _add_terrain(arena: mjcf.RootElement, terrain: Terrain, tile: int) -> list[tuple]:
-    """Add hfield tiles whose vertices sit on the GridMap cell centres; return tile slices."""
+    """Add hfield tiles whose vertices sit on the GridMap cell centres.
+
+    Return ``(geom, hfield, row slice, column slice)`` per tile.
+    """
     g = terrain.grid
     rows, cols = g.shape
     res = g.resolution
@@ -85,7 +108,7 @@ def _add_terrain(arena: mjcf.RootElement, terrain: Terrain, tile: int) -> list[t
             )
             cx = g.origin[0] + (0.5 * (c0 + c1) + 0.5) * res
             cy = g.origin[1] + (0.5 * (r0 + r1) + 0.5) * res
-            arena.worldbody.add(
+            geom = arena.worldbody.add(
                 "geom",
                 name=name,
                 type="hfield",
@@ -96,33 +119,35 @@ def _add_terrain(arena: mjcf.RootElement, terrain: Terrain, tile: int) -> list[t
                 contype=1,
                 conaffinity=1,
             )
-            tiles.append((name, slice(r0, r1 + 1), slice(c0, c1 + 1)))
+            tiles.append((geom, hf, slice(r0, r1 + 1), slice(c0, c1 + 1)))
     return tiles
 
 
-def _add_obstacles(arena: mjcf.RootElement, terrain: Terrain) -> list[str]:
-    names = []
+def _add_obstacles(arena: mjcf.RootElement, terrain: Terrain) -> list:
+    """Add every obstacle piece as a mesh geom; return the geoms."""
+    geoms = []
     material = arena.asset.add("material", name="obstacle", rgba=[0.2, 0.45, 0.2, 1])
     for k, ob in enumerate(terrain.obstacles):
         for p, mesh in enumerate(ob.meshes()):
             name = f"obstacle{k}_{p}"
-            arena.asset.add(
+            mesh_el = arena.asset.add(
                 "mesh", name=name, vertex=mesh.vertices.reshape(-1), face=mesh.faces.reshape(-1)
             )
-            arena.worldbody.add(
+            geom = arena.worldbody.add(
                 "geom",
                 name=name,
                 type="mesh",
-                mesh=name,
+                mesh=mesh_el,
                 material=material,
                 contype=2,
                 conaffinity=2,
             )
-            names.append(name)
-    return names
+            geoms.append(geom)
+    return geoms
 
 
-def _add_walls(arena: mjcf.RootElement, terrain: Terrain) -> list[str]:
+def _add_walls(arena: mjcf.RootElement, terrain: Terrain) -> list:
+    """Add four thin box walls just outside the world's extent; return the geoms."""
     w, h = terrain.grid.size
     ox, oy = terrain.grid.origin
     t = 0.05
@@ -134,7 +159,7 @@ def _add_walls(arena: mjcf.RootElement, terrain: Terrain) -> list[str]:
         "wall_west": ([ox - t, oy + h / 2, z], [t, h / 2 + 2 * t, hz]),
         "wall_east": ([ox + w + t, oy + h / 2, z], [t, h / 2 + 2 * t, hz]),
     }
-    for name, (pos, size) in specs.items():
+    return [
         arena.worldbody.add(
             "geom",
             name=name,
@@ -145,7 +170,8 @@ def _add_walls(arena: mjcf.RootElement, terrain: Terrain) -> list[str]:
             contype=2,
             conaffinity=2,
         )
-    return list(specs)
+        for name, (pos, size) in specs.items()
+    ]
 
 
 class World:
@@ -161,45 +187,38 @@ class World:
         self.terrain = terrain
         if not starts:
             raise ConfigError("World needs at least one robot start pose")
-        arena = mjcf.RootElement(model="fourcnet_world")
-        arena.option.timestep = cfg.timestep
-        arena.option.integrator = "implicitfast"
-        arena.size.memory = f"{ARENA_MB_BASE + ARENA_MB_PER_ROBOT * len(starts)}M"
-        arena.visual.headlight.ambient = [0.4, 0.4, 0.4]
-        arena.worldbody.add("light", pos=[0, 0, 10], dir=[0, 0, -1], directional=True)
-        tiles = _add_terrain(arena, terrain, cfg.tile_cells)
-        obstacle_names = _add_obstacles(arena, terrain)
-        wall_names = _add_walls(arena, terrain) if cfg.walls else []
-        self.robots = [
-            Jackal(f"robot{i}", cfg.drive, cfg.rangefinder_ring) for i in range(len(starts))
-        ]
+        self.arena = Arena(
+            timestep=cfg.timestep, memory_mb=ARENA_MB_BASE + ARENA_MB_PER_ROBOT * len(starts)
+        )
+        root = self.arena.mjcf_model
+        tiles = _add_terrain(root, terrain, cfg.tile_cells)
+        solid = _add_obstacles(root, terrain) + (_add_walls(root, terrain) if cfg.walls else [])
+        ring = cfg.lidar.beams if cfg.rangefinder_ring else 0
+        self.robots = [Jackal(f"robot{i}", cfg.drive, ring) for i in range(len(starts))]
         for r in self.robots:
-            r.attach(arena)
-        self.arena = arena
-        self.physics = mjcf.Physics.from_mjcf_model(arena)
+            self.arena.add_free_entity(r)
+        self.physics = mjcf.Physics.from_mjcf_model(root)
         self.model: mujoco.MjModel = self.physics.model.ptr
         self.data: mujoco.MjData = self.physics.data.ptr
         self._set_heights(tiles)
-        self._classify_geoms(tiles, obstacle_names + wall_names)
+        self._classify_geoms([geom for geom, *_ in tiles], solid)
         self.enable_rangefinders(False)
-        self._act = [np.asarray(self.physics.bind(r.actuators).element_id) for r in self.robots]
-        self._base = [int(self.physics.bind(r.base).element_id) for r in self.robots]
-        self._site = [int(self.physics.bind(r.lidar_site).element_id) for r in self.robots]
-        self._lidar_body = [int(self.physics.bind(r.lidar_body).element_id) for r in self.robots]
-        self._casters = []
-        for i, r in enumerate(self.robots):
-            own = self._robot_of_geom == i
-            self._casters.append(
-                LidarCaster(
-                    cfg.lidar,
-                    self.model,
-                    self._site[i],
-                    self._lidar_body[i],
-                    self._geom_kind,
-                    own,
-                    f"{r.name}/lidar",
-                )
+        bind = self.physics.bind
+        self._act = [np.asarray(bind(r.actuators).element_id) for r in self.robots]
+        self._base = [int(bind(r.base).element_id) for r in self.robots]
+        self._root = [bind(r.root_joint) for r in self.robots]
+        self._casters = [
+            LidarCaster(
+                cfg.lidar,
+                self.model,
+                int(bind(r.lidar_site).element_id),
+                int(bind(r.lidar_body).element_id),
+                self._geom_kind,
+                self._robot_of_geom == i,
+                f"{r.name}/lidar",
             )
+            for i, r in enumerate(self.robots)
+        ]
         for i, start in enumerate(starts):
             self.place(i, *start)
         mujoco.mj_forward(self.model, self.data)
@@ -210,55 +229,36 @@ class World:
     # ----------------------------------------------------------------- build helpers
     def _set_heights(self, tiles: list[tuple]) -> None:
         g = self.terrain.grid
-        for name, rs, cs in tiles:
-            hid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_HFIELD, name)
-            adr = self.model.hfield_adr[hid]
+        for _, hfield, rs, cs in tiles:
+            adr = self.model.hfield_adr[self.physics.bind(hfield).element_id]
             block = (g.heights[rs, cs] / g.z_max).astype(np.float32)
             self.model.hfield_data[adr : adr + block.size] = block.reshape(-1)
 
-    def _classify_geoms(self, tiles: list[tuple], obstacle_names: list[str]) -> None:
-        m = self.model
-        kind = np.full(m.ngeom, HIT_NONE, dtype=np.int8)
-        robot_of = np.full(m.ngeom, -1, dtype=np.int64)
-        for name, _, _ in tiles:
-            kind[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = HIT_TERRAIN
-        for name in obstacle_names:
-            kind[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)] = HIT_OBSTACLE
+    def _classify_geoms(self, terrain_geoms: list, solid_geoms: list) -> None:
+        """Tabulate per geom id what a beam hitting it saw and which robot owns it (-1: none)."""
+        kind = np.full(self.model.ngeom, HIT_NONE, dtype=np.int8)
+        robot_of = np.full(self.model.ngeom, -1, dtype=np.int64)
+
+        def ids(elements: list) -> np.ndarray:
+            return np.asarray(self.physics.bind(elements).element_id)
+
+        kind[ids(terrain_geoms)] = HIT_TERRAIN
+        if solid_geoms:
+            kind[ids(solid_geoms)] = HIT_OBSTACLE
         for i, r in enumerate(self.robots):
-            root = int(self.physics.bind(r.frame).element_id)
-            for gid in range(m.ngeom):
-                b = m.geom_bodyid[gid]
-                while b > 0 and b != root:
-                    b = m.body_parentid[b]
-                if b == root:
-                    kind[gid] = HIT_ROBOT
-                    robot_of[gid] = i
+            own = ids(r.geoms)
+            kind[own] = HIT_ROBOT
+            robot_of[own] = i
         self._geom_kind = kind
         self._robot_of_geom = robot_of
-        wheel_names = {
-            f"{r.name}/{w}"
-            for r in self.robots
-            for w in (
-                "front_left_wheel",
-                "front_right_wheel",
-                "rear_left_wheel",
-                "rear_right_wheel",
-            )
-        }
-        self._is_wheel = np.array(
-            [
-                mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) in wheel_names
-                for g in range(m.ngeom)
-            ]
-        )
 
     # ----------------------------------------------------------------- state
     def place(self, i: int, x: float, y: float, yaw: float) -> None:
         """Put robot ``i`` at world (x, y) m facing ``yaw`` rad, wheels on the terrain."""
         z = float(self.terrain.grid.height_at(np.array([x, y]))) + WHEEL_RADIUS + 0.01
-        jnt = self.physics.bind(self.robots[i].root_joint)
-        jnt.qpos = np.concatenate([[x, y, z], yaw_quat(yaw)])
-        jnt.qvel = np.zeros(6)
+        root = self._root[i]
+        root.qpos = np.concatenate([[x, y, z], yaw_quat(yaw)])
+        root.qvel = np.zeros(6)
 
     @property
     def time(self) -> float:
@@ -301,12 +301,18 @@ class World:
             raise PhysicsDivergence(f"non-finite physics state at t={self.time:.3f} s")
 
     # ----------------------------------------------------------------- sensing
-    def scan(self, i: int, rng: np.random.Generator | None = None) -> ScanFrame:
-        """Return robot ``i``'s LiDAR scan at the current state."""
-        return self._casters[i].cast(self.data, rng)
+    def scan(
+        self, i: int, rng: np.random.Generator | None = None, scan_time: float = 0.0
+    ) -> ScanFrame:
+        """Return robot ``i``'s LiDAR scan at the current state.
+
+        Noise (if configured) is drawn from ``rng``; ``scan_time`` is the caller's scan period
+        in seconds, reported in ``LaserScan.scan_time`` (0 for a one-off scan).
+        """
+        return self._casters[i].cast(self.data, rng, scan_time)
 
     def enable_rangefinders(self, on: bool) -> None:
-        """Switch MuJoCo's sensor stage (the MJCF rangefinder ring) on or off."""
+        """Switch MuJoCo's sensor stage (the rangefinder ring, when built) on or off."""
         flag = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         if on:
             self.model.opt.disableflags &= ~flag
@@ -314,10 +320,10 @@ class World:
             self.model.opt.disableflags |= flag
 
     def rangefinder_ranges(self, i: int) -> np.ndarray:
-        """Return robot ``i``'s MJCF rangefinder readings in m (-1 = no hit), sensors enabled."""
+        """Return robot ``i``'s rangefinder-ring readings in m (-1 = no hit), one per beam."""
         if not self.robots[i].rangefinders:
-            raise RuntimeError(
-                "rangefinder ring not compiled; build with WorldConfig(rangefinder_ring=True)"
+            raise ConfigError(
+                "WorldConfig.rangefinder_ring is off: no rangefinders to read; set it to true"
             )
         self.enable_rangefinders(True)
         mujoco.mj_forward(self.model, self.data)

@@ -129,7 +129,7 @@ class TeamSim:
             ThreadPoolExecutor(1, thread_name_prefix="mapping") if cfg.overlap_mapping else None
         )
         self._pending: Future | None = None
-        self.scans: list[ScanFrame] = [self.world.scan(i, self.sense_rngs[i]) for i in range(n)]
+        self.scans: list[ScanFrame] = [self._scan(i) for i in range(n)]
         self._integrate()
         for i in range(n):
             self.comms.record(i, self.world.pose(i)[:2])
@@ -222,8 +222,8 @@ class TeamSim:
         self.tick_count += 1
 
     def _scan(self, i: int) -> ScanFrame:
-        """Cast robot ``i``'s LiDAR (its own noise stream)."""
-        return self.world.scan(i, self.sense_rngs[i])
+        """Cast robot ``i``'s LiDAR (its own noise stream); one scan per control period."""
+        return self.world.scan(i, self.sense_rngs[i], 1.0 / self.cfg.control_rate)
 
     def close(self) -> None:
         """Finish the pending map update and stop the threads (idempotent)."""

@@ -12,7 +12,9 @@ import torch
 
 from predictor.data import DataPreset, generate
 from predictor.learned import RegressionPredictor
+from predictor.train.cli import main as train_main
 from predictor.train.loop import TrainConfig, Trainer, TrainingDiverged
+from predictor.weights import WEIGHTS_DIR
 from testbed.app.cli import main
 
 TINY = DataPreset(name="tiny", cells=32, world_size=7.5, count=24, shard_size=8, samples_per_map=2)
@@ -68,15 +70,31 @@ def test_eval_writes_table_csv_stats_and_figure(data, tmp_path, capsys):
     assert (out / "figure.png").stat().st_size > 1000
 
 
-def test_train_cmtp_then_reg_writes_loadable_weights_and_resumes(data, tmp_path):
+def test_train_cmtp_then_reg_writes_loadable_weights_and_resumes(data, tmp_path, monkeypatch):
+    from predictor import weights
+
     w = tmp_path / "weights"
     common = ["--data", str(data), "--weights-dir", str(w), "--batch", "4", "--no-bf16"]
     common.append("--promote")  # the results go into w (without it they stay in the run folder)
     assert main(["train", "cmtp", "--steps", "2", "--run-dir", str(tmp_path / "c"), *common]) == 0
     side = json.loads((w / "traj_encoder_small.json").read_text())
     assert side["steps"] == 2 and "traj_to_map_top1" in side["held_out"]
+    saves, save = [], weights.save_weights
+
+    def counted(model, path, *rest):
+        saves.append(path)
+        return save(model, path, *rest)
+
+    monkeypatch.setattr(weights, "save_weights", counted)
     assert main(["train", "reg", "--steps", "2", "--run-dir", str(tmp_path / "r"), *common]) == 0
-    assert (w / "unet_reg_small_loss.png").is_file()
+    assert saves == [tmp_path / "r" / "weights" / "unet_reg_small"]  # calibrated, saved once
+    png = (w / "unet_reg_small_loss.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000  # matplotlib's curves
+    assert png == (tmp_path / "r" / "loss.png").read_bytes()
+    side = json.loads((w / "unet_reg_small.json").read_text())
+    shipped = json.loads((WEIGHTS_DIR / "unet_reg_small.json").read_text())
+    assert set(side) == set(shipped) - {"calibration"}  # the same sidecar keys as ever
+    assert 0.4 <= side["threshold"] <= 0.9 and "mse_unobserved" in side["held_out"]
     # Resume: a second run continues from the checkpoint to the larger budget.
     assert (
         main(
@@ -154,3 +172,30 @@ def test_head_combine_keeps_heights_decides_obstacles_and_frees_driven_cells():
     assert out[4, 4] == pytest.approx(0.6 + HEAD_MARGIN)  # raised just past the threshold
     assert out[6, 6] < 0.6 and out[7, 7] < 0.6 and out[6, 7] < 0.6  # 3 x 3 around the point
     assert out[5, 5] > 0.6 and out[1, 1] == pytest.approx(0.5)  # others keep the MPN's value
+
+
+def test_train_help_is_typed_and_shows_each_networks_defaults(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        train_main(["--help"], "fourcnet train")
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    assert "{cmtp,reg,mpn,cn,aem,taem,obstacle}" in text and "--preset {small,paper}" in text
+    assert "--precision {auto,fp32,bf16}" in text and "--device {auto,cpu,cuda}" in text
+    assert "--cond {None,cross,concat,none}" in text
+    assert "mpn: the map prediction network" in text and "6000 steps of 32" in text
+    for net, steps in (("cmtp", 3000), ("mpn", 6000), ("cn", 2500)):
+        with pytest.raises(SystemExit):
+            train_main([net, "--help"], "fourcnet train")
+        assert f"(default: {steps})" in capsys.readouterr().out, net
+
+
+def test_train_flags_of_another_network_are_refused(data, capsys):
+    cases = [
+        (["train", "reg", "--channels", "16,32", "--data", str(data)], "--channels applies to mpn"),
+        (["train", "mpn", "--cn-depth", "4", "--data", str(data)], "--cn-depth applies to cn"),
+        (["train", "mlp", "--data", str(data)], "choose one of cmtp, reg"),
+    ]
+    for argv, needle in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], (argv, err)

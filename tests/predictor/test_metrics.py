@@ -13,10 +13,20 @@ from tests.predictor.piq_shim import load_piq
 from tests.predictor.synthetic import map_images, smooth_images
 
 piq = load_piq()
-needs_piq = pytest.mark.skipif(
-    piq is None,
-    reason="piq is not installed (reference FSIM): .venv/bin/pip install --no-deps piq==0.8.0",
+INSTALL_REFERENCES = (
+    "`make install`, or `.venv/bin/pip install --no-deps piq==0.8.0 stlpips-pytorch==0.0.2`"
 )
+
+
+@pytest.fixture
+def reference_piq():
+    """Return piq, the FSIM reference; fail (not skip) naming the install command if absent:
+    `make install` installs it, so a missing reference is a broken setup, not an option."""
+    if piq is None:
+        pytest.fail(
+            f"piq (the reference FSIM) is not installed; install it with {INSTALL_REFERENCES}"
+        )
+    return piq
 
 
 @pytest.fixture
@@ -145,37 +155,37 @@ def test_fsim_is_symmetric_and_decreases_with_distortion(rng: np.random.Generato
     assert_allclose(metrics.fsim(y, x), metrics.fsim(x, y), rtol=1e-6)
 
 
-def _piq_fsim(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _piq_fsim(ref, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Return piq's grey-level FSIM per image of ``[B, H, W]`` batches in [0, 1]."""
     tx, ty = torch.from_numpy(x)[:, None], torch.from_numpy(y)[:, None]
-    out = piq.fsim(tx, ty, data_range=1.0, chromatic=False, reduction="none")
+    out = ref.fsim(tx, ty, data_range=1.0, chromatic=False, reduction="none")
     return out.double().numpy()
 
 
-@needs_piq
 @pytest.mark.parametrize("size", [64, 65, 224, 400])
-def test_fsim_matches_piq_on_smooth_images(rng: np.random.Generator, size: int) -> None:
+def test_fsim_matches_piq_on_smooth_images(
+    rng: np.random.Generator, size: int, reference_piq
+) -> None:
     # 400 px exercises the 2 x 2 block averaging that FSIM applies above ~384 px.
     x = smooth_images(rng, 2, size, 3.0)
     y = np.clip(x + 0.2 * (smooth_images(rng, 2, size, 1.5) - 0.5), 0, 1).astype(np.float32)
-    assert_allclose(fsim_mod.fsim(x, y), _piq_fsim(x, y), atol=1e-4)
+    assert_allclose(fsim_mod.fsim(x, y), _piq_fsim(reference_piq, x, y), atol=1e-4)
 
 
-@needs_piq
 @pytest.mark.parametrize("size", [64, 224])
-def test_fsim_matches_piq_on_map_images(rng: np.random.Generator, size: int) -> None:
+def test_fsim_matches_piq_on_map_images(rng: np.random.Generator, size: int, reference_piq) -> None:
     x = map_images(rng, 2, size)
     y = map_images(rng, 2, size)  # unrelated maps: low similarity
     z = np.clip(x + 0.1 * (smooth_images(rng, 2, size, 2.0) - 0.5), 0, 1).astype(np.float32)
     for other in (y, z):
-        assert_allclose(fsim_mod.fsim(x, other), _piq_fsim(x, other), atol=1e-4)
+        assert_allclose(fsim_mod.fsim(x, other), _piq_fsim(reference_piq, x, other), atol=1e-4)
 
 
-@needs_piq
-def test_fsim_matches_piq_on_non_square_images(rng: np.random.Generator) -> None:
+def test_fsim_matches_piq_on_non_square_images(rng: np.random.Generator, reference_piq) -> None:
     x = map_images(rng, 1, 96)[:, :, :60].copy()
     y = np.clip(x + 0.1 * (smooth_images(rng, 1, 96, 2.0)[:, :, :60] - 0.5), 0, 1)
     y = y.astype(np.float32)
-    assert_allclose(fsim_mod.fsim(x, y), _piq_fsim(x, y), atol=1e-4)
+    assert_allclose(fsim_mod.fsim(x, y), _piq_fsim(reference_piq, x, y), atol=1e-4)
 
 
 def test_fsim_accepts_views_torch_cannot_wrap(rng: np.random.Generator) -> None:

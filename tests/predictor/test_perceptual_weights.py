@@ -1,3 +1,4 @@
+import importlib.util
 import json
 import sys
 import types
@@ -11,7 +12,12 @@ from predictor.weights import WeightsError, load_weights, save_weights
 
 def _original_stlpips():
     """Import the original stlpips package through a thin shim of its unused imports."""
-    pytest.importorskip("stlpips_pytorch.weights", reason="stlpips-pytorch not installed")
+    if importlib.util.find_spec("stlpips_pytorch") is None:  # `make install` installs it
+        pytest.fail(
+            "stlpips-pytorch (the reference ST-LPIPS) is not installed; install it with "
+            "`make install`, or `.venv/bin/pip install --no-deps piq==0.8.0 "
+            "stlpips-pytorch==0.0.2`"
+        )
     fake = {
         "torchvision": types.ModuleType("torchvision"),
         "torchvision.models": types.ModuleType("torchvision.models"),
@@ -70,7 +76,7 @@ def test_corrupt_or_mismatched_weights_fail_naming_the_file(tmp_path):
     net = _net()
     save_weights(net, tmp_path / "mpn", {"channels": [8, 8, 16]}, {})
     f = tmp_path / "mpn.safetensors"
-    with pytest.raises(WeightsError, match="different config"):
+    with pytest.raises(WeightsError, match=r"mpn\.json: config key 'channels' is \[8, 8, 16\]"):
         load_weights(_net(), f, {"channels": [8, 8, 32]})
     raw = bytearray(f.read_bytes())
     raw[-5] ^= 0xFF

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from predictor import metrics, registry
-from predictor.data.presets import get_preset
 from predictor.data.samples import make_map_samples
 from predictor.learned import weights_path
+from predictor.presets import get_preset
 
 
 @pytest.fixture(scope="module")
 def fixed_set() -> dict[str, np.ndarray]:
     """Return 24 seeded samples from maps no training set uses (seed 987654)."""
-    rows = [s for k in range(3) for s in make_map_samples(get_preset("small"), 987654, k)]
+    rows = [s for k in range(3) for s in make_map_samples(get_preset("small").data, 987654, k)]
     truth = np.stack([r["truth"] for r in rows]).astype(np.float32) / 255.0
     mask = np.stack([r["observed"] for r in rows])
     traj = np.stack([r["trajectories"][-1] for r in rows]).astype(np.float32)
@@ -29,7 +29,7 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
     for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head"):
         assert weights_path(stem).is_file(), f"{weights_path(stem)} is not shipped"
     f = fixed_set
-    pred = registry.make(name, None, resolution=15 / 64, seed=0).predict(
+    pred = registry.make(name, None, resolution=get_preset("small").resolution, seed=0).predict(
         f["obs"], f["mask"], f["traj"]
     )
     base = registry.make("inpaint").predict(f["obs"], f["mask"], f["traj"])
@@ -70,7 +70,7 @@ def test_shipped_4cnet_beats_unet_reg_on_obstacles_within_5_percent_mse(fixed_se
     f = fixed_set
     got = {}
     for name in ("unet-reg", "4cnet"):
-        p = registry.make(name, None, resolution=15 / 64, seed=0).predict(
+        p = registry.make(name, None, resolution=get_preset("small").resolution, seed=0).predict(
             f["obs"], f["mask"], f["traj"]
         )
         m = metrics.evaluate(p.image, f["truth"], f["mask"], f["traj"], p.threshold)

@@ -6,10 +6,12 @@ geometry from odom + tf bit for bit and plan inside the control loop, so every c
 the same. Free-running at 5x real time (stacks planning inside the control loop too) is a
 different sample of the same trial whenever a stack answers a scan late: the command then
 applied is the previous one, and contacts, the stuck timer and frontier choices amplify
-the difference. Measured on the 2-core development machine under load (load average 4-6):
-in-process 86.2 %, free-running 86.6 / 84.0 / 68.7 % (one robot lost time on a goal it
-then abandoned); with planning beside control, the stacks' free-running default: 85.8 /
-80.5 / 73.6 / 67.8 %; in a fresh-clone `make test` beside two other jobs, 58.0 %. Hence
+the difference. Measured on the 2-core development machine under load (load average 4-6),
+over 60 s: in-process 86.2 %, free-running 86.6 / 84.0 / 68.7 % (one robot lost time on a
+goal it then abandoned); with planning beside control, the stacks' free-running default:
+85.8 / 80.5 / 73.6 / 67.8 %; in a fresh-clone `make test` beside two other jobs, 58.0 %.
+The trials now last 40 s (each bridged run's start-up, ~10 s, is most of the rest): in-process
+57.5 %, free-running 58.4 / 52.0 % (each robot >= 32 %; load average 2-3). Hence
 the free-running bound is relative: at least half the in-process coverage, a sanity check
 that free-running stacks explore like the in-process team (they moved, explored, exchanged
 and kept their budgets, checked exactly); exactness is the lockstep test's job.
@@ -29,11 +31,13 @@ import pytest
 from testbed.app.trial import Trial
 from testbed.app.worlds import trial_config
 
+MAX_TIME = 40.0  # s of sim time: TICKS control ticks of 0.1 s
+TICKS = 400
 TRIAL = {
     "terrain": {"size": [8, 8], "obstacles": {"fraction": 0.06}},
     "robots": 2,
     "predictor": "npe",
-    "max_time": 60.0,
+    "max_time": MAX_TIME,
     "budget_energy": 25.0,
     "sim": {"comms": {"range": 3.0}},
     # The paper's utility plans in ~5 ms; the default visibility one takes ~0.1 s a cycle.
@@ -50,7 +54,7 @@ FLAGS = [
     "--predictor",
     "npe",
     "--max-time",
-    "60",
+    str(MAX_TIME),
     "--budget-energy",
     "25",
     "--sim-comms-range",
@@ -132,7 +136,7 @@ def _bridged(
 
 
 def _check_common(summary: dict[str, Any], stacks: list[dict[str, Any]]) -> None:
-    assert summary["ticks"] == 600 and summary["rejected"] == {}
+    assert summary["ticks"] == TICKS and summary["rejected"] == {}
     for r, s in zip(summary["robots"], stacks, strict=True):
         assert r["distance"] > 2.0, r  # moved
         assert r["coverage"] > 20.0, r  # explored
@@ -140,10 +144,10 @@ def _check_common(summary: dict[str, Any], stacks: list[dict[str, Any]]) -> None
         assert r["exchanges"] > 0 and r["points_forwarded"] > 0, r  # exchanged trajectories
         assert s["trajectory_messages"] == r["exchanges"]
         assert s["points_received"] == r["points_forwarded"]
-        assert r["controller_connects"] == 1 and r["commands"] > 300
+        assert r["controller_connects"] == 1 and r["commands"] > TICKS // 2
         # The stack's own map, built from the received scans and odometry, is the map the
         # testbed's mapper built in the server from the same scans.
-        assert s["scans"] == 601 and s["scans_without_pose"] == 0
+        assert s["scans"] == TICKS + 1 and s["scans_without_pose"] == 0
         assert s["coverage"] == pytest.approx(r["coverage"], abs=1e-9)
 
 

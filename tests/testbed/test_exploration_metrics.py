@@ -7,25 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from testbed.app.trial import Trial, overlap_share, sweep_limit
+from testbed.app.trial import overlap_share, sweep_limit
 from testbed.app.worlds import trial_config
 
 
-@pytest.fixture(scope="module")
-def trial(tmp_path_factory):
-    cfg = trial_config(
-        {
-            "predictor": "oracle",
-            "robots": 2,
-            "terrain": {"size": [8.0, 8.0]},
-            "budget": "high",
-            "record": False,
-            "seed": 3,
-        }
-    )
-    t = Trial(cfg, out_root=tmp_path_factory.mktemp("runs"))
-    t.run()
-    return t
+@pytest.fixture
+def trial(small_trial):
+    """Return the shared small trial (tests/conftest.py): read only."""
+    return small_trial.trial
 
 
 def test_sweep_limit_is_the_initial_view_plus_two_ranges_per_metre():

@@ -135,7 +135,7 @@ def test_none_when_blocked_out_of_bounds_or_enclosed(start, goal):
 
 def test_start_equals_goal_is_one_cell():
     path = astar(np.zeros((3, 3), bool), np.zeros((3, 3)), (1, 1), (1, 1), 0.1)
-    assert path is not None and path.cells.shape == (1, 2) and path.cost == 0.0
+    assert path is not None and path.cells.tolist() == [[1, 1]] and path.cost == 0.0
 
 
 @pytest.mark.parametrize("seed", range(8))

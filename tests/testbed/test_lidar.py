@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
+from testbed.core.config import ConfigError
 from testbed.world.lidar import HIT_OBSTACLE, HIT_ROBOT, LidarConfig
 from testbed.world.physics import World, WorldConfig
+from testbed.world.sim import SimConfig, TeamSim
 
 from .helpers import box_piece, hand_terrain
 
@@ -84,4 +86,29 @@ def test_laserscan_has_the_ros_fields():
         "intensities",
     ):
         assert hasattr(s, name)
-    assert s.frame_id == "robot0/lidar" and s.range_max == 1.5 and s.scan_time == 0.1
+    assert s.frame_id == "robot0/lidar" and s.range_max == 1.5 and s.scan_time == 0.0
+
+
+def test_scan_time_is_the_sim_loops_scan_period():
+    # TeamSim scans once per control tick, so ROS scan_time is 1 / control_rate.
+    sim = TeamSim(hand_terrain(), [(5.0, 5.0, 0.0)], SimConfig(control_rate=5.0), [1e9], seed=0)
+    try:
+        assert sim.scans[0].scan.scan_time == pytest.approx(0.2)
+        sim.tick(np.zeros((1, 2)))
+        assert sim.scans[0].scan.scan_time == pytest.approx(0.2)
+        assert sim.scans[0].scan.stamp == pytest.approx(sim.world.cfg.settle_time + 0.2)
+    finally:
+        sim.close()
+
+
+def test_rangefinder_ring_follows_the_beam_count_and_is_off_by_default():
+    w = World(hand_terrain(), [(5.0, 5.0, 0.0)])
+    assert w.model.nsensor == 0 and w.robots[0].rangefinders == ()
+    with pytest.raises(ConfigError, match="WorldConfig.rangefinder_ring"):
+        w.rangefinder_ranges(0)
+    cfg = WorldConfig(rangefinder_ring=True, lidar=LidarConfig(beams=12))
+    w = World(hand_terrain(), [(5.0, 5.0, 0.0), (7.0, 5.0, 0.0)], cfg)
+    assert w.model.nsensor == 24 and len(w.robots[1].rangefinders) == 12
+    rf = w.rangefinder_ranges(0)
+    assert rf.shape == (12,)
+    assert rf[0] == pytest.approx(2.0 - 0.06, abs=0.03)  # beam 0 meets the other robot's puck

@@ -174,7 +174,8 @@ def test_maps_are_flipped_north_up_and_observed_masks_unobserved(tmp_path: Path)
     assert_array_equal(image[-2], 40)  # observed flat ground stays visible grey
     assert_array_equal(image[:2], 0)  # unobserved is black
     assert_array_equal(image, np.flipud(observed_codes(observed, mask)))
-    pil = pytest.importorskip("PIL.Image")  # Pillow ships with rerun-sdk
+    from PIL import Image as pil  # Pillow: a dependency of matplotlib and rerun-sdk
+
     (png,) = _image_rows(path, "robots/r/predicted", "EncodedImage:blob")
     decoded = np.asarray(pil.open(io.BytesIO(png)))
     assert_array_equal(decoded, np.flipud(np.round(observed * 255).astype(np.uint8)))

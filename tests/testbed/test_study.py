@@ -251,10 +251,13 @@ def test_killed_study_keeps_finished_trials_and_resumes(tmp_path):
 
 
 def test_ray_tasks_give_the_same_results_as_local_workers(tmp_path):
-    ray = pytest.importorskip("ray")
+    import ray  # the dev extra that `make install` installs
+
     path = write_study(tmp_path, 'predictor = ["npe", "oracle"]\nseed = [0, 1]')
     study = load_study(path)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    # One Ray CPU: one worker process to start (Ray's start-up is most of this test's time)
+    # and no second trial competing with the other xdist worker; the 4 tasks queue on it.
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     try:
         on_ray = run_study(study, tmp_path / "ray", ray="auto")
     finally:

@@ -1,5 +1,5 @@
+import dataclasses
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,26 +10,14 @@ from testbed.app.trial import Trial, TrialConfig, budget_for
 from testbed.core.config import ConfigError, from_dict
 from testbed.world.terrain import TerrainConfig
 
-SMALL = TerrainConfig(size=(8.0, 8.0))
 
-
-def _small(tmp_path: Path, **kw) -> tuple[Trial, dict]:
-    kw.setdefault("predictor", "npe")
-    cfg = TrialConfig(robots=2, terrain=SMALL, budget="high", **kw)
-    trial = Trial(cfg, out_root=tmp_path)
-    first_view = max(m.coverage() for m in trial.sim.maps)
-    summary = trial.run()
-    summary["first_view"] = 100 * first_view
-    return trial, summary
-
-
-def test_two_robot_trial_finishes_explores_and_keeps_budgets(tmp_path):
-    trial, s = _small(tmp_path, seed=1)
+def test_two_robot_trial_finishes_explores_and_keeps_budgets(small_trial):
+    trial, s = small_trial.trial, small_trial.summary
     run = trial.run_dir
-    assert run == tmp_path / "default" / "npe__sparse-8x8__r2__opposite__high__s1"
+    assert run == small_trial.out_root / "default" / "npe__sparse-8x8__r2__opposite__high__s1"
     for name in ("config.json", "summary.json", "metrics.jsonl", "recording.rrd"):
         assert (run / name).is_file()
-    assert s["team_coverage"] > s["first_view"] + 10
+    assert s["team_coverage"] > small_trial.first_view + 10
     assert s["sim_time"] < trial.cfg.max_time  # ended because budgets/frontiers ran out
     for r in s["robots"]:
         # A robot stops at the first tick past its budget: at most one tick of motion over.
@@ -45,9 +33,8 @@ def test_two_robot_trial_finishes_explores_and_keeps_budgets(tmp_path):
     assert from_dict(TrialConfig, config) == trial.cfg  # the run folder reproduces the trial
 
 
-def test_recording_has_the_trial_entities(tmp_path):
-    trial, s = _small(tmp_path, seed=2)
-    rrd = trial.run_dir / "recording.rrd"
+def test_recording_has_the_trial_entities(small_trial):
+    rrd = small_trial.trial.run_dir / "recording.rrd"
     paths = read_entity_paths(rrd)
     for e in (
         "world/terrain",
@@ -65,32 +52,39 @@ def test_recording_has_the_trial_entities(tmp_path):
     ):
         assert e in paths, e
     cov = read_scalar_series(rrd, "team/coverage")
-    assert cov[-1] == pytest.approx(s["team_coverage"], abs=2.0)
+    assert cov[-1] == pytest.approx(small_trial.summary["team_coverage"], abs=2.0)
     assert np.all(np.diff(cov) >= -1e-9)  # team coverage never shrinks
 
 
-def test_same_seed_same_trial(tmp_path):
-    _, a = _small(tmp_path / "a", seed=3, record=False)
-    _, b = _small(tmp_path / "b", seed=3, record=False)
+def test_same_seed_same_trial_with_or_without_recording(small_trial, tmp_path):
+    # The shared trial was recorded; the same config and seed without recording must give
+    # the same trial: the seed fixes it, and logging only observes.
+    cfg = dataclasses.replace(small_trial.trial.cfg, record=False)
+    a, b = small_trial.summary, Trial(cfg, out_root=tmp_path).run()
     for key in ("team_coverage", "sim_time", "planning_cycles"):
         assert a[key] == b[key]
     for ra, rb in zip(a["robots"], b["robots"], strict=True):
         assert ra["energy_used"] == rb["energy_used"] and ra["distance"] == rb["distance"]
 
 
-def test_oracle_covers_at_least_as_much_as_npe_on_average(tmp_path):
-    # In the garden world knowing the map pays (issue 9: 39 vs 33 % on these seeds); in the
-    # sparse one the two are within noise of each other.
+def test_oracle_covers_more_than_npe_in_the_garden(tmp_path):
+    # In the garden world knowing the map pays. Low budgets keep each trial to ~7 s of sim
+    # time (~2 s wall; medium took ~11 s wall each): measured team coverage on seeds 0, 2, 3
+    # npe 22.5 / 22.7 / 24.1 %, oracle 24.7 / 26.8 / 26.3 % (seeds 0-5: the oracle ahead on
+    # every seed, by 1.6-4.1 points). Seed 1 is left out: its npe trial runs ~110 s of sim
+    # time (17 s wall) for the same result.
     from testbed.app.worlds import trial_config
 
     cov = {}
     for pred in ("npe", "oracle"):
         cfgs = [
-            trial_config({"world": "garden", "seed": s, "predictor": pred, "record": False})
-            for s in range(4)
+            trial_config(
+                {"world": "garden", "seed": s, "predictor": pred, "budget": "low", "record": False}
+            )
+            for s in (0, 2, 3)
         ]
-        cov[pred] = np.mean([Trial(c, tmp_path).run()["team_coverage"] for c in cfgs])
-    assert cov["oracle"] >= cov["npe"]
+        cov[pred] = [Trial(c, tmp_path).run()["team_coverage"] for c in cfgs]
+    assert np.mean(cov["oracle"]) > np.mean(cov["npe"]) + 1.0, cov
 
 
 def test_budget_rule_is_size_independent_and_ordered():

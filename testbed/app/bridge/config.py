@@ -7,6 +7,7 @@ The network side is `testbed.app.bridge.transport.NetConfig`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from testbed.core.config import check_choice, check_range
 
@@ -33,7 +34,7 @@ class ServeConfig:
     config_period: float = 1.0
     """Wall seconds between republishing the trial config on /fourcnet/trial_config."""
     datum_latitude: float = 43.6629
-    """GPS datum of the world origin, degrees north (default: University of Toronto)."""
+    """GPS datum of the world origin, degrees north (as shipped: the University of Toronto)."""
     datum_longitude: float = -79.3957
     """GPS datum of the world origin, degrees east."""
     datum_altitude: float = 100.0
@@ -61,7 +62,7 @@ class StackConfig:
     """Send cmd_vel as geometry_msgs/TwistStamped (Clearpath's Jazzy driver); False = Twist."""
     config_timeout: float = 60.0
     """Wall seconds to wait for the bridge's trial config before giving up."""
-    planning: str = "auto"
+    planning: Literal["auto", "sync", "async"] = "auto"
     """sync: plan inside the control loop (planning takes no simulated time, as in-process);
     async: plan in a thread while control follows the held path (Nav2-style); auto: sync
     when the bridge runs in lockstep, else async."""

@@ -1,0 +1,351 @@
+"""Training as data: one `NetSpec` per network that ``fourcnet train NET`` trains.
+
+A spec says which weights the network writes (its stem, ``<stem>_<preset>.safetensors``),
+what it learns from (D_MT, or D_PM for the CN), which networks it needs from the weights
+folder, its default optimiser settings (small preset), how it is trained (``fit``: the
+architecture config it builds is the one saved), which of the ablation flags apply, and how
+the result is calibrated before the one save: ``threshold`` (the obstacle threshold of the
+predictor ``calibrator`` builds around the new network), ``head`` (the obstacle head's
+probability threshold against the MPN's map) or None. `predictor.train.cli` runs every spec
+through the same loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+from predictor.presets import Preset
+
+if TYPE_CHECKING:
+    from torch import nn
+
+    from predictor.base import Predictor
+    from predictor.learned import Given
+    from predictor.train.cli import TrainArgs
+    from predictor.train.data import ArrayData
+    from predictor.train.loop import TrainConfig, Trainer
+
+NetName = Literal["cmtp", "reg", "mpn", "cn", "aem", "taem", "obstacle"]
+"""The networks ``fourcnet train`` trains (the keys of `SPECS`; a test keeps them equal)."""
+LossName = Literal["lpips-sobel", "mse", "pseudo-huber", "mse-sobel"]
+"""The MPN's consistency distances (`predictor.losses.LOSSES`; a test keeps them equal)."""
+
+
+@dataclass
+class Job:
+    """What a spec's ``fit`` gets: the flags, preset, optimiser settings, the training and
+    validation arrays, the run folder, the run's weights folder (its inputs) and the device
+    the networks it loads and calibrates run on."""
+
+    args: TrainArgs
+    preset: Preset
+    cfg: TrainConfig
+    data: ArrayData
+    val: ArrayData
+    run_dir: Path
+    wdir: Path
+    device: str = "cpu"
+
+    @cached_property
+    def traj(self) -> nn.Module:
+        """Return the frozen CMTP trajectory encoder from the run's weights folder, on the
+        run's device."""
+        from predictor.learned import load_traj_encoder
+
+        return load_traj_encoder(self.preset, self.wdir)[0].to(self.device)
+
+    def load(self, stem: str) -> tuple[nn.Module, dict[str, Any]]:
+        """Return ``(network, sidecar)`` of weights ``stem`` from the run's weights folder, the
+        network on the run's device."""
+        from predictor.learned import load_network
+
+        net, rec = load_network(stem, self.preset, self.wdir, self.traj.token_dim)
+        return net.to(self.device), rec
+
+
+@dataclass
+class Trained:
+    """What ``fit`` returns: the network to save, its trainer, the architecture config it
+    was built with (written into the sidecar), extra sidecar entries and held-out metrics."""
+
+    net: nn.Module
+    trainer: Trainer
+    config: Any
+    meta: dict[str, Any] = field(default_factory=dict)
+    held_out: dict[str, Any] = field(default_factory=dict)
+
+
+# calibrator(stem, preset, seed, weights folder, networks in memory, device) -> predictor
+Calibrator = Callable[[str, Preset, int, Path, "Given", str], "Predictor"]
+
+
+@dataclass(frozen=True)
+class NetSpec:
+    """How one network is trained, saved and calibrated (module docstring)."""
+
+    net: str
+    """The ``fourcnet train`` name."""
+    help: str
+    """One line for the help."""
+    stem: Callable[[TrainArgs], str]
+    """The weights stem the run writes (the MPN's depends on --variant)."""
+    needs: dict[str, tuple[str, ...]]
+    """Weights stems each of its stems reads: training inputs and calibration predictors."""
+    steps: int
+    """Default optimiser steps (--steps)."""
+    batch: int
+    """Default samples per step (--batch)."""
+    lr: float
+    """Default Adam learning rate (--lr)."""
+    fit: Callable[[Job], Trained]
+    """Train the network; return it with its config."""
+    dataset: Literal["D_MT", "D_PM"] = "D_MT"
+    """What it learns from: --data (D_MT) or --pm-data (D_PM, the MPN's predicted maps)."""
+    optional: tuple[str, ...] = ()
+    """Stems it uses when the weights folder has them (copied, not required)."""
+    flags: tuple[str, ...] = ()
+    """The network-specific flags (TrainArgs fields) that apply to it."""
+    calibration: Literal["threshold", "head"] | None = None
+    """How the new weights are calibrated on the validation maps before they are saved."""
+    calibrator: Calibrator | None = None
+    """For ``threshold``: the predictor around the new network whose threshold is fitted."""
+
+
+# ------------------------------------------------------------------------------ fit functions
+def _fit_cmtp(job: Job) -> Trained:
+    from predictor.train import cmtp
+
+    a = job.args
+    net, metrics, tr = cmtp.train(job.data, job.val, job.preset, job.cfg, job.run_dir, a.resume)
+    metrics.pop("encoder", None)
+    return Trained(net, tr, job.preset.weights_config("traj_encoder"), held_out=metrics)
+
+
+def _fit_reg(job: Job) -> Trained:
+    from predictor.train.regression import train_reg
+
+    net, tr = train_reg(job.data, job.preset, job.traj, job.cfg, job.run_dir, job.args.resume)
+    return Trained(net, tr, job.preset.weights_config("unet_reg"))
+
+
+def _fit_aem(trajectory: bool) -> Callable[[Job], Trained]:
+    def fit(job: Job) -> Trained:
+        from predictor.train.regression import train_aem
+
+        a = job.args
+        net, tr = train_aem(
+            job.data, job.preset, job.traj, job.cfg, job.run_dir, trajectory, a.resume
+        )
+        return Trained(net, tr, job.preset.weights_config("taem" if trajectory else "aem"))
+
+    return fit
+
+
+def _fit_obstacle(job: Job) -> Trained:
+    from predictor.train.regression import train_obstacle_head
+
+    init, _ = job.load("unet_reg")
+    p, a = job.preset, job.args
+    net, tr = train_obstacle_head(job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume)
+    meta = {"init": "unet_reg", "loss": "bce+dice"}
+    return Trained(net, tr, p.weights_config("obstacle_head"), meta)
+
+
+def mpn_config(preset: Preset, args: TrainArgs) -> Any:
+    """Return the MPN architecture of ``args``: the variant's, with the ablation flags."""
+    cfg = preset.weights_config(_mpn_stem(args))
+    if args.channels:
+        chans = tuple(args.channels)
+        attn = tuple(i for i in cfg.attn_levels if i < len(chans) - 1) or (len(chans) - 1,)
+        cfg = dataclasses.replace(cfg, channels=chans, attn_levels=attn)
+    if args.cond:
+        cfg = dataclasses.replace(cfg, cond=args.cond)
+    return cfg
+
+
+def _fit_mpn(job: Job) -> Trained:
+    from predictor.train.mpn import train_mpn
+
+    a = job.args
+    mcfg = mpn_config(job.preset, a)
+    reg = job.load("unet_reg")[0] if mcfg.prior else None
+    loss = a.loss or ("mse" if a.variant == "4cnet" else "lpips-sobel")
+    _, net, tr = train_mpn(
+        job.data, job.preset, mcfg, job.traj, job.cfg, job.run_dir, loss, reg, a.resume
+    )
+    # Sampling defaults the predictor reads from the sidecar: the shipped variant averages 4
+    # one-step samples (the mean estimates the conditional mean, the spread is kept as a
+    # sampled uncertainty); the paper variant samples in 4 steps (paper: 30; see
+    # docs/training.md for quality against steps).
+    sampling = (
+        {"steps_default": 1, "samples_default": 4}
+        if a.variant == "4cnet"
+        else {"steps_default": 4, "samples_default": 1}
+    )
+    return Trained(net, tr, mcfg, {"loss": loss, **sampling})
+
+
+def _fit_cn(job: Job) -> Trained:
+    from predictor.train.cn import cn_metrics, train_cn
+    from predictor.weights import read_sidecar
+
+    a = job.args
+    # The CN judges the MPN's cells with the MPN's own calibrated threshold.
+    thr = float(read_sidecar(job.wdir / f"mpn_{job.preset.name}").get("threshold", 0.8))
+    ccfg = job.preset.weights_config("cn")
+    if a.cn_depth:
+        ccfg = dataclasses.replace(ccfg, depth=a.cn_depth)
+    net, tr = train_cn(job.data, job.preset, job.cfg, job.run_dir, thr, resume=a.resume, cn=ccfg)
+    held_out = cn_metrics(net, job.val, thr) if tr.dist.main else {}  # rank 0 saves
+    return Trained(net, tr, ccfg, {"mpn_threshold": thr}, held_out)
+
+
+def _mpn_stem(args: TrainArgs) -> str:
+    return "mpn" if args.variant == "4cnet" else "mpn_paper"
+
+
+# ------------------------------------------------------------------------------ calibrators
+def _reg_predictor(
+    stem: str, preset: Preset, seed: int, root: Path, given: Given, device: str
+) -> Predictor:
+    from predictor.learned import RegressionPredictor
+
+    return RegressionPredictor(preset.name, None, seed, root, given, device=device)
+
+
+def _aem_predictor(trajectory: bool) -> Calibrator:
+    def make(
+        stem: str, preset: Preset, seed: int, root: Path, given: Given, device: str
+    ) -> Predictor:
+        from predictor.learned import AEMPredictor
+
+        return AEMPredictor(trajectory, preset.name, None, seed, root, given, device=device)
+
+    return make
+
+
+def mpn_predictor(
+    preset: Preset,
+    seed: int,
+    root: Path,
+    given: Given | None = None,
+    stem: str = "mpn",
+    device: str = "cpu",
+) -> Predictor:
+    """Return the MPN's own map as a predictor (no CN, no obstacle head) on ``device``: what
+    D_PM holds, and what the thresholds of the MPN and the head are fitted on."""
+    from predictor.learned import FourCNet
+
+    name = "4cnet" if stem == "mpn" else "4cnet-paper"
+    return FourCNet(
+        name,
+        preset.name,
+        None,
+        seed,
+        use_cn=False,
+        root=root,
+        obstacle_head=False,
+        given=given,
+        device=device,
+    )
+
+
+def _mpn_calibrator(
+    stem: str, preset: Preset, seed: int, root: Path, given: Given, device: str
+) -> Predictor:
+    return mpn_predictor(preset, seed, root, given, stem, device)
+
+
+SPECS: dict[str, NetSpec] = {
+    s.net: s
+    for s in (
+        NetSpec(
+            "cmtp",
+            "the CMTP trajectory encoder (first: every other network uses it)",
+            lambda a: "traj_encoder",
+            {"traj_encoder": ()},
+            3000,
+            64,
+            3e-4,
+            _fit_cmtp,
+        ),
+        NetSpec(
+            "reg",
+            "unet-reg, the direct regressor (the 4cnet MPN's prior)",
+            lambda a: "unet_reg",
+            {"unet_reg": ("traj_encoder",)},
+            4000,
+            32,
+            5e-4,
+            _fit_reg,
+            calibration="threshold",
+            calibrator=_reg_predictor,
+        ),
+        NetSpec(
+            "mpn",
+            "the map prediction network (--variant 4cnet refines unet-reg; paper: the paper's)",
+            _mpn_stem,
+            {"mpn": ("traj_encoder", "unet_reg"), "mpn_paper": ("traj_encoder",)},
+            6000,
+            32,
+            2e-4,
+            _fit_mpn,
+            flags=("variant", "loss", "channels", "cond"),
+            calibration="threshold",
+            calibrator=_mpn_calibrator,
+        ),
+        NetSpec(
+            "cn",
+            "the confidence network, on D_PM (`fourcnet data predicted`)",
+            lambda a: "cn",
+            {"cn": ("traj_encoder", "mpn")},
+            2500,
+            32,
+            5e-4,
+            _fit_cn,
+            dataset="D_PM",
+            flags=("cn_depth",),
+        ),
+        NetSpec(
+            "aem",
+            "AEM, the fixed-window autoencoder baseline",
+            lambda a: "aem",
+            {"aem": ("traj_encoder",)},
+            3000,
+            32,
+            5e-4,
+            _fit_aem(False),
+            calibration="threshold",
+            calibrator=_aem_predictor(False),
+        ),
+        NetSpec(
+            "taem",
+            "T-AEM: AEM with the trajectory embedding",
+            lambda a: "taem",
+            {"taem": ("traj_encoder",)},
+            3000,
+            32,
+            5e-4,
+            _fit_aem(True),
+            calibration="threshold",
+            calibrator=_aem_predictor(True),
+        ),
+        NetSpec(
+            "obstacle",
+            "4cnet's obstacle head (fine-tunes unet-reg's weights with BCE + Dice)",
+            lambda a: "obstacle_head",
+            {"obstacle_head": ("traj_encoder", "unet_reg")},
+            3000,
+            32,
+            3e-4,
+            _fit_obstacle,
+            optional=("mpn",),  # calibrates the head against the MPN's map when present
+            calibration="head",
+        ),
+    )
+}
