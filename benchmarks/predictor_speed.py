@@ -6,8 +6,9 @@ prediction time per robot per planning cycle in 30 x 30 m trials (issue 10, item
 
 1. Modules of 4CNet (trajectory encoder, unet-reg prior, MPN at 1/2/4/30 steps, obstacle
    head, CN) at batch 1 and 6, model grid 64 x 64.
-2. End to end on a 15 x 15 m robot map (150 x 150 at 0.1 m), batch 1 and 6 (robots): every
-   call gets new inputs, so the row cache of the deterministic predictors never hits.
+2. End to end on a 15 x 15 m robot map (150 x 150 at 0.1 m), batch 1 and 6 (robots), with
+   the row and trajectory-token caches of the learned predictors switched off, so every
+   call runs every network.
 3. In the loop: a 30 x 30 m trial (sparse world, 3 robots, medium budget, `--trial-time`
    simulated seconds, no recording) per method; prediction wall time / (planning cycles x
    robots), and the row-cache hit share.
@@ -72,20 +73,20 @@ def _measure(p: FourCNet, b: int, rng: np.random.Generator, repeats: int) -> dic
 
 
 def end_to_end(names: list[str], b: int, repeats: int, rng: np.random.Generator) -> dict:
-    """Return median ms per call of each predictor on ``b`` 15 x 15 m maps, new inputs per
-    call (no cache hits)."""
+    """Return median ms per call of each predictor on ``b`` 15 x 15 m maps with its caches
+    off (every call computes every network)."""
     world = rng.random((b, 150, 150), dtype=np.float32)
     wmask = rng.random((b, 150, 150)) > 0.6
     wtraj = (rng.random((b, 150, 150)) > 0.99).astype(np.float32)
     out = {}
     for name in names:
         pred = registry.make(name, None, resolution=0.1)
+        if hasattr(pred, "CACHE_ROWS"):
+            pred.CACHE_ROWS = 0  # no row or token cache: every call computes everything
         times = []
-        for k in range(repeats + 1):
-            m = wmask.copy()
-            m[:, 0, k] = ~m[:, 0, k]  # one cell differs from every earlier call
+        for _ in range(repeats + 1):
             t0 = time.perf_counter()
-            pred.predict(world, m, wtraj)
+            pred.predict(world, wmask, wtraj)
             times.append(time.perf_counter() - t0)
         out[name] = 1e3 * float(np.median(times[1:]))  # the first call warms up
     return out
