@@ -92,6 +92,11 @@ class TrainArgs:
     """Copy the trained weights into --weights-dir (otherwise they stay in the run folder)."""
     limit: int | None = None
     """Use only the first N training samples."""
+    mix: Path | None = None
+    """A second map-trajectory dataset whose training samples join --data's (e.g. in-loop
+    samples from `fourcnet data from-trials`); validation stays on --data's maps."""
+    mix_repeat: int = 1
+    """How many times the --mix samples are repeated in the mix (weights them up)."""
 
 
 def _description() -> str:
@@ -324,6 +329,16 @@ def _datasets(args: TrainArgs, spec: NetSpec):
             "test and val: regenerate it with at least 2 held-out maps)"
         )
     data = ArrayData.from_dataset(train_ds, args.limit)
+    if args.mix is not None and spec.dataset == "D_MT":
+        mix_ds = MapDataset(args.mix, "train")
+        if len(mix_ds) == 0:
+            raise DatasetError(f"--mix {args.mix} has no training samples")
+        if args.mix_repeat < 1:
+            raise DatasetError(f"--mix-repeat = {args.mix_repeat}: give 1 or more")
+        try:
+            data = ArrayData.concat(data, ArrayData.from_dataset(mix_ds), args.mix_repeat)
+        except ValueError as exc:
+            raise DatasetError(f"--mix {args.mix}: {exc}") from None
     return train_ds, data, ArrayData.from_dataset(val_ds, 1000)
 
 
@@ -352,6 +367,15 @@ def _run(
         "preset": preset.name,
         "dataset": train_ds.manifest.get("version"),
         "dataset_manifest_sha256": sha256(Path(src) / "manifest.json"),
+        **(
+            {
+                "mix": str(args.mix),
+                "mix_manifest_sha256": sha256(Path(args.mix) / "manifest.json"),
+                "mix_repeat": args.mix_repeat,
+            }
+            if args.mix is not None
+            else {}
+        ),
         "dataset_seed": train_ds.manifest.get("seed"),
         "dataset_count": train_ds.manifest.get("counts", {}).get("total"),
         "train": dataclasses.asdict(cfg),

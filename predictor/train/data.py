@@ -65,5 +65,37 @@ class ArrayData:
             ]
         return out
 
+    @classmethod
+    def concat(cls, a: ArrayData, b: ArrayData, repeat: int = 1) -> ArrayData:
+        """Return ``a`` followed by ``b`` repeated ``repeat`` times (a training mix).
 
+        Trajectory channels (one per CSP) are matched by repeating a one-channel side (an
+        in-loop dataset holds the image its trial received); ``b``'s map ids are offset past
+        ``a``'s so the two never share a map. Predicted maps are kept only if both have them.
+        """
+        if a.truth.shape[1:] != b.truth.shape[1:]:
+            raise ValueError(
+                f"cannot mix datasets on {a.truth.shape[1:]} and {b.truth.shape[1:]} grids; "
+                "make both with the same preset"
+            )
+        ca, cb = a.trajectories.shape[1], b.trajectories.shape[1]
+        ta, tb = a.trajectories, b.trajectories
+        if ca != cb:
+            if min(ca, cb) != 1:
+                raise ValueError(f"cannot mix {ca} and {cb} trajectory channels")
+            ta = np.repeat(ta, cb, axis=1) if ca == 1 else ta
+            tb = np.repeat(tb, ca, axis=1) if cb == 1 else tb
+        ids_a = a.map_id if a.map_id is not None else np.zeros(len(a), np.int64)
+        ids_b = b.map_id if b.map_id is not None else np.zeros(len(b), np.int64)
+        ids_b = ids_b.astype(np.int64) + int(ids_a.max(initial=-1)) + 1
+        r = max(1, int(repeat))
+        both = a.predicted is not None and b.predicted is not None
+        return cls(
+            truth=np.concatenate([a.truth, *[b.truth] * r]),
+            observed=np.concatenate([a.observed, *[b.observed] * r]),
+            trajectories=np.concatenate([ta, *[tb] * r]),
+            n_robots=np.concatenate([a.n_robots, *[b.n_robots] * r]),
+            predicted=np.concatenate([a.predicted, *[b.predicted] * r]) if both else None,
+            map_id=np.concatenate([ids_a.astype(np.int64), *[ids_b] * r]),
+        )
 

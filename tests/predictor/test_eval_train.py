@@ -199,3 +199,30 @@ def test_train_flags_of_another_network_are_refused(data, capsys):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and needle in err[0], (argv, err)
+
+
+def test_array_data_concat_mixes_in_loop_samples_with_d_mt():
+    from predictor.train.data import ArrayData
+
+    rng = np.random.default_rng(0)
+
+    def arrays(n, channels, first_map):
+        return ArrayData(
+            truth=rng.integers(0, 255, (n, 8, 8), dtype=np.uint8),
+            observed=rng.random((n, 8, 8)) > 0.5,
+            trajectories=rng.random((n, channels, 8, 8)) > 0.9,
+            n_robots=np.full(n, 3),
+            map_id=np.arange(first_map, first_map + n),
+        )
+
+    dmt, loop = arrays(5, 3, 0), arrays(2, 1, 0)
+    mix = ArrayData.concat(dmt, loop, repeat=2)
+    assert len(mix) == 9 and mix.trajectories.shape == (9, 3, 8, 8)
+    # the in-loop image stands in every CSP channel; its maps never collide with D_MT's
+    np.testing.assert_array_equal(mix.trajectories[5, 2], loop.trajectories[0, 0])
+    assert set(mix.map_id[5:]) == {5, 6} and not set(mix.map_id[5:]) & set(mix.map_id[:5])
+    np.testing.assert_array_equal(mix.truth[7], loop.truth[0])  # the repeat
+    with pytest.raises(ValueError, match="same preset"):
+        ArrayData.concat(dmt, ArrayData(
+            truth=np.zeros((1, 4, 4), np.uint8), observed=np.zeros((1, 4, 4), bool),
+            trajectories=np.zeros((1, 1, 4, 4), bool), n_robots=np.ones(1)))
