@@ -18,14 +18,14 @@ test: $(STAMP)
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml Makefile
+$(STAMP): pyproject.toml Makefile requirements-nodeps.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet '$(TORCH)'
 	$(PY) -m pip install --quiet -e '.[dev]'
 	# These two depend on torch/torchvision: --no-deps keeps the CPU torch and skips
 	# torchvision (neither package is imported directly; see predictor/perceptual.py).
-	$(PY) -m pip install --quiet --no-deps stlpips-pytorch==0.0.2 piq==0.8.0
+	$(PY) -m pip install --quiet --no-deps -r requirements-nodeps.txt
 	touch $@
 
 clean:

@@ -14,7 +14,7 @@ from tests.predictor.synthetic import map_images, smooth_images
 
 piq = load_piq()
 INSTALL_REFERENCES = (
-    "`make install`, or `.venv/bin/pip install --no-deps piq==0.8.0 stlpips-pytorch==0.0.2`"
+    "`make install`, or `.venv/bin/pip install --no-deps -r requirements-nodeps.txt`"
 )
 
 

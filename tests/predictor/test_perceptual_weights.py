@@ -15,8 +15,7 @@ def _original_stlpips():
     if importlib.util.find_spec("stlpips_pytorch") is None:  # `make install` installs it
         pytest.fail(
             "stlpips-pytorch (the reference ST-LPIPS) is not installed; install it with "
-            "`make install`, or `.venv/bin/pip install --no-deps piq==0.8.0 "
-            "stlpips-pytorch==0.0.2`"
+            "`make install`, or `.venv/bin/pip install --no-deps -r requirements-nodeps.txt`"
         )
     fake = {
         "torchvision": types.ModuleType("torchvision"),
