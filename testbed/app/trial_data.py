@@ -11,10 +11,11 @@ the learned predictors resample a robot's map (`predictor.tiling.resample`).
 The result is a map-trajectory dataset in the same store and manifest as ``fourcnet data
 generate`` (`predictor.data.store`), so `fourcnet eval` and `fourcnet train` read it
 unchanged. One shard per trial, written atomically; a rerun keeps every intact shard made
-from the same trial config (resumable). The split is by trial: every ``test_every``-th
-trial is held out (its samples are the val/test maps). The observed *image* of a sample is
-``truth * mask`` (the store's convention), so LiDAR height noise of the robot's own map is
-not kept; masks, coverage and received trajectories are the robot's own.
+from the same trial config (resumable). The split is by terrain: every trial of every
+``test_every``-th terrain (world and seed) is held out, so no held-out sample shows a
+terrain a network trained on (its samples are the val/test maps). The observed *image* of
+a sample is ``truth * mask`` (the store's convention), so LiDAR height noise of the robot's
+own map is not kept; masks, coverage and received trajectories are the robot's own.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class FromTrialsArgs:
     every: int = 5
     """Sample every `every`-th planning cycle of each trial (1 = every cycle)."""
     test_every: int = 5
-    """Hold out every `test_every`-th trial (by grid order) as val/test maps."""
+    """Hold out every `test_every`-th terrain (a world and seed; by grid order) with all of
+    its trials as val/test maps."""
     only: Annotated[
         tuple[str, ...], tyro.conf.UseAppendAction, tyro.conf.arg(metavar="AXIS=V1,V2")
     ] = ()
@@ -204,7 +206,20 @@ def from_trials(args: FromTrialsArgs) -> dict[str, Any]:
     for rec in records:
         rec["start"] = start
         start += rec["count"]
-    test_maps = list(range(args.test_every - 1, len(specs), args.test_every)) or [len(specs) - 1]
+    # Hold out whole terrains, not trials: trials of one world and seed share their terrain
+    # (the predictor, budget and layout axes do not change it), so a split by trial would
+    # test on terrains the network trained on.
+    terrains: dict[str, int] = {}
+    terrain_of = [
+        terrains.setdefault(
+            json.dumps({"terrain": spec.config["terrain"], "seed": spec.config["seed"]},
+                       sort_keys=True),
+            len(terrains),
+        )
+        for spec in specs
+    ]
+    held = set(range(args.test_every - 1, len(terrains), args.test_every)) or {len(terrains) - 1}
+    test_maps = [i for i, t in enumerate(terrain_of) if t in held]
     count = start
     n_test = sum(r["count"] for r in records if r["index"] in test_maps)
     preset = replace(
@@ -225,7 +240,13 @@ def from_trials(args: FromTrialsArgs) -> dict[str, Any]:
             "train_maps": len(specs) - len(test_maps),
             "test_maps": len(test_maps),
         },
-        "split": {"by": "trial", "test_fraction": 1 / args.test_every, "test_maps": test_maps},
+        "split": {
+            "by": "terrain (all trials of every test_every-th terrain)",
+            "test_fraction": 1 / args.test_every,
+            "test_maps": test_maps,
+            "terrains": len(terrains),
+            "held_out_terrains": sorted(held),
+        },
         "fields": [
             {"name": f.name, "dtype": f.dtype, "kind": f.kind, "channels": f.channels}
             for f in fields
