@@ -38,6 +38,8 @@ def test_samples_are_robots_maps_on_the_preset_grid_split_by_trial(tmp_path):
     m = from_trials(args)
     # 8 s at one planning cycle per second, every 2nd cycle: cycles 1, 3, 5, 7 x 2 robots
     assert m["counts"]["maps"] == 3 and m["counts"]["test_maps"] == 1
+    # held out by terrain: three seeds are three terrains; the third and its trial are held out
+    assert m["split"]["terrains"] == 3 and m["split"]["held_out_terrains"] == [2]
     assert m["split"]["test_maps"] == [2]
     train, test = MapDataset(out, "train"), MapDataset(out, "heldout")
     assert len(train) + len(test) == m["counts"]["total"] > 0
