@@ -28,6 +28,7 @@ import math
 import os
 import re
 import shutil
+import sys
 import time
 import traceback
 from collections.abc import Iterator, Mapping, Sequence
@@ -810,8 +811,15 @@ def main(argv: list[str], prog: str = "fourcnet study") -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     ok = sum(r["status"] == "ok" for r in run.rows)
+    failed = [r for r in run.rows if r["status"] == "failed"]
     print(f"study {study.name}: ran {run.ran} trials ({run.failed} failed), skipped "
           f"{run.skipped} finished; {ok} of {len(run.specs)} trials of the grid done")
     for name in ("results.csv", "table.md"):
         print(f"  {run.folder / name}")
+    if failed:
+        # A batch job must see it: exit 1 (a run that could not finish), as `fourcnet run`.
+        print(f"fourcnet study: {len(failed)} trial(s) failed, e.g. {failed[0]['trial']}: "
+              f"{failed[0]['error']} (each folder's error.txt has the traceback); rerun the "
+              "same command to retry only those", file=sys.stderr)
+        return 1
     return 0

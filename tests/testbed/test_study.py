@@ -290,3 +290,20 @@ def test_a_recorded_trial_gives_the_map_sequence_figure(tmp_path):
     assert (images[-1] > 0).sum() >= (images[0] > 0).sum()  # the observed area only grows
     assert (run.folder / "map_sequence.png").stat().st_size > 5000
     assert "`map_sequence.png`" in (run.folder / "table.md").read_text()
+
+
+def test_study_command_exits_1_naming_a_failed_trial(tmp_path, monkeypatch, capsys):
+    from testbed.app import trial as trial_mod
+    from testbed.app.study import main
+
+    path = write_study(tmp_path, 'predictor = ["npe"]\nseed = [1]', reference="npe")
+
+    def diverging(self, *a, **kw):
+        raise PhysicsDivergence("MuJoCo warning BADQACC at t = 1.2 s")
+
+    monkeypatch.setattr(trial_mod.Trial, "run", diverging)
+    code = main([str(path), "--out", str(tmp_path / "out"), "--workers", "1", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "1 trial(s) failed" in err and "npe__" in err and "BADQACC" in err
+
