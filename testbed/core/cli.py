@@ -259,8 +259,15 @@ def scan(argv: Sequence[str], cls: type, attrs: tuple[str, ...]) -> str | None:
 
 
 def usage_error(prog: str, message: str) -> NoReturn:
-    """Print ``<prog>: error: <message>; see `<prog> --help``` on one line; exit with 2."""
-    print(f"{prog}: error: {message}; see `{prog} --help`", file=sys.stderr)
+    """Print ``<prog>: error: <message>; see `<prog> --help``` on one line; exit with 2.
+
+    Control characters the user typed (a carriage return in a flag, say) are shown escaped,
+    so the message stays one line.
+    """
+    shown = "".join(
+        c if c.isprintable() or c == " " else repr(c)[1:-1] for c in " ".join(message.split("\n"))
+    )
+    print(f"{prog}: error: {shown}; see `{prog} --help`", file=sys.stderr)
     raise SystemExit(2)
 
 
