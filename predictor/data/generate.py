@@ -37,6 +37,7 @@ from predictor.data.store import (
     map_fields,
     remove_stale_temporaries,
     shard_name,
+    shard_table,
     write_json_atomic,
 )
 from testbed.core.config import to_dict
@@ -214,14 +215,6 @@ def _manifest(
     test_maps = split_maps(seed, n_maps, preset.test_fraction)
     per_map = np.bincount(np.arange(count) // preset.samples_per_map, minlength=n_maps)
     n_test = int(per_map[test_maps].sum())
-    fields = [
-        {"name": f.name, "dtype": f.dtype, "kind": f.kind, "channels": f.channels}
-        for f in map_fields(len(preset.csp))
-    ]
-    shards = [
-        {k: r[k] for k in ("name", "index", "start", "count", "files", "sha256")} for r in records
-    ]
-    size = sum((out / r["name"] / f).stat().st_size for r in records for f in r["files"])
     return {
         "format": "fourcnet-dataset",
         "kind": KIND_MAP,
@@ -242,8 +235,6 @@ def _manifest(
             "test_fraction": preset.test_fraction,
             "test_maps": test_maps.tolist(),
         },
-        "fields": fields,
-        "shards": shards,
-        "bytes": int(size),
+        **shard_table(map_fields(len(preset.csp)), records, out),
         "regenerate": _regenerate_hint(preset, count, seed, out),
     }

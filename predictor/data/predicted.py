@@ -39,6 +39,7 @@ from predictor.data.store import (
     check_shard,
     remove_stale_temporaries,
     sha256_file,
+    shard_table,
     write_json_atomic,
 )
 
@@ -147,7 +148,6 @@ def _manifest(
 ) -> dict:
     """Return the manifest of a predicted-map dataset."""
     m = src.manifest
-    size = sum((out / r["name"] / f).stat().st_size for r in records for f in r["files"])
     return {
         "format": "fourcnet-dataset",
         "kind": KIND_PREDICTED,
@@ -161,15 +161,7 @@ def _manifest(
             "manifest_sha256": src_sha,
         },
         "predictor": {"name": name, "threshold": threshold, "csp": csp},
-        "fields": [
-            {"name": f.name, "dtype": f.dtype, "kind": f.kind, "channels": f.channels}
-            for f in PREDICTED_FIELDS
-        ],
-        "shards": [
-            {k: r[k] for k in ("name", "index", "start", "count", "files", "sha256")}
-            for r in records
-        ],
-        "bytes": int(size),
+        **shard_table(PREDICTED_FIELDS, records, out),
         "regenerate": (
             f"generate_predicted({str(src.path)!r}, <predictor {name!r}>, {str(out)!r}, csp={csp})"
         ),

@@ -117,6 +117,26 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
+def shard_table(fields: Iterable[Field], records: Iterable[Mapping[str, Any]], out: Path) -> dict:
+    """Return the manifest entries that describe a dataset's layout: ``fields`` (name, dtype,
+    kind, channels), ``shards`` (name, index, start, count, files, sha256 of each record)
+    and ``bytes`` (the shard files' total size in ``out``)."""
+    records = list(records)
+    return {
+        "fields": [
+            {"name": f.name, "dtype": f.dtype, "kind": f.kind, "channels": f.channels}
+            for f in fields
+        ],
+        "shards": [
+            {k: r[k] for k in ("name", "index", "start", "count", "files", "sha256")}
+            for r in records
+        ],
+        "bytes": int(
+            sum((Path(out) / r["name"] / f).stat().st_size for r in records for f in r["files"])
+        ),
+    }
+
+
 def shard_name(index: int) -> str:
     """Return the directory name of shard `index`."""
     return f"shard-{index:05d}"

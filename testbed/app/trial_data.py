@@ -141,6 +141,7 @@ def from_trials(args: FromTrialsArgs) -> dict[str, Any]:
         map_fields,
         remove_stale_temporaries,
         shard_name,
+        shard_table,
         write_json_atomic,
     )
     from predictor.presets import get_preset
@@ -247,18 +248,8 @@ def from_trials(args: FromTrialsArgs) -> dict[str, Any]:
             "terrains": len(terrains),
             "held_out_terrains": sorted(held),
         },
-        "fields": [
-            {"name": f.name, "dtype": f.dtype, "kind": f.kind, "channels": f.channels}
-            for f in fields
-        ],
-        "shards": [
-            {k: r[k] for k in ("name", "index", "start", "count", "files", "sha256")}
-            for r in records
-        ],
+        **shard_table(fields, records, out),
         "trials": [r.get("trial") for r in records],
-        "bytes": int(
-            sum((out / r["name"] / f).stat().st_size for r in records for f in r["files"])
-        ),
         "regenerate": f"fourcnet data from-trials {args.study} --out {out} --preset "
         f"{args.preset} --every {args.every} --test-every {args.test_every}",
     }
