@@ -125,7 +125,9 @@ def run_eval_cmd(ns: EvalArgs) -> int:
     from predictor.data.store import MapDataset
 
     names, csps = _check_flags(ns)
-    device = _device(ns.device)
+    from predictor.device import resolve_device
+
+    device = str(resolve_device(ns.device))
     ds = MapDataset(ns.data, ns.split)
     n = len(ds) if ns.limit is None else min(ns.limit, len(ds))
     if n == 0:
@@ -208,19 +210,6 @@ def _check_flags(ns: EvalArgs) -> tuple[list[str], tuple[float, ...]]:
     if ns.figure_samples < 1:
         raise ConfigError(f"--figure-samples = {ns.figure_samples}; show at least 1 sample")
     return names, csps
-
-
-def _device(name: str) -> str:
-    """Return the device the learned predictors get for ``--device`` ``name`` ("cpu" or
-    "cuda"); raise ConfigError naming --device where CUDA is asked for and absent."""
-    import torch
-
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(
-            f"--device cuda: torch {torch.__version__} sees no CUDA GPU here; install a CUDA "
-            "build of torch on a GPU machine (README, GPU installs) or use --device cpu"
-        )
-    return "cuda" if name != "cpu" and torch.cuda.is_available() else "cpu"
 
 
 def _unit(x: np.ndarray) -> np.ndarray:

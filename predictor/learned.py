@@ -21,6 +21,7 @@ import torch
 
 from predictor.base import Prediction, check_batch
 from predictor.consistency import sample, sample_steps
+from predictor.device import resolve_device
 from predictor.forward import from_signed, mpn_cond, obstacle_logits, reg_forward
 from predictor.models import config_dict
 from predictor.presets import DEFAULT_PRESET, WEIGHTS, Preset, get_preset
@@ -148,23 +149,18 @@ def cascade_levels(
     return levels
 
 
-def resolve_device(device: str) -> torch.device:
-    """Return the torch device for ``device`` ("cpu", "cuda", "cuda:N" or "auto" = CUDA when
-    available); ConfigError naming the value when CUDA is asked for and absent."""
-    from testbed.core.config import ConfigError
-
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(
-            f"device {device!r}: this machine has no CUDA device (torch "
-            f"{torch.__version__}, CUDA build: {torch.version.cuda is not None}); use "
-            "--device cpu (or auto)"
-        )
-    try:
-        return torch.device(device)
-    except RuntimeError:
-        raise ConfigError(f"device {device!r}: choose cpu, cuda, cuda:N or auto") from None
+def _through_cache(cache: dict, keys: list[bytes], limit: int, compute) -> tuple[list, int]:
+    """Return ``(one result per key, how many were computed)``: results of keys in ``cache``
+    are reused, ``compute(indices)`` returns those of the other keys (in that order), which
+    join the cache; the oldest entries go once it holds more than ``limit``."""
+    rows = [cache.get(k) for k in keys]
+    todo = [i for i, r in enumerate(rows) if r is None]
+    if todo:
+        for i, row in zip(todo, compute(todo), strict=True):
+            rows[i] = cache[keys[i]] = row
+        while len(cache) > limit:
+            cache.pop(next(iter(cache)))
+    return rows, len(todo)
 
 
 class _Learned(ABC):
@@ -180,6 +176,8 @@ class _Learned(ABC):
     name = "learned"
     threshold = 0.8
     deterministic = False
+    whole_map = False
+    """Give the model the whole map on its grid as one window (`predict_tiled`'s ``whole``)."""
     CACHE_ROWS = 512
 
     def __init__(self, preset: str, resolution: float | None, seed: int, device: str) -> None:
@@ -205,20 +203,17 @@ class _Learned(ABC):
         change only when an exchange brings new points, so most planning cycles reuse them.
         The encoder is deterministic (eval mode), so results equal an uncached pass.
         """
+        shape = str(tuple(traj.shape[-2:])).encode()
         keys = [
-            hashlib.blake2b(np.packbits(t.cpu().numpy() > 0.5).tobytes(), digest_size=20).digest()
-            + str(tuple(t.shape[-2:])).encode()
-            for t in traj
+            hashlib.blake2b(np.packbits(t > 0.5).tobytes(), digest_size=20).digest() + shape
+            for t in traj.cpu().numpy()
         ]
-        rows = [self._enc_cache.get(k) for k in keys]
-        todo = [i for i, r in enumerate(rows) if r is None]
-        if todo:
+
+        def encode(todo: list[int]) -> list[tuple[torch.Tensor, torch.Tensor]]:
             emb, tok = self.traj(traj[todo])
-            for j, i in enumerate(todo):
-                rows[i] = (emb[j], tok[j])
-                self._enc_cache[keys[i]] = rows[i]
-            while len(self._enc_cache) > self.CACHE_ROWS:
-                self._enc_cache.pop(next(iter(self._enc_cache)))
+            return list(zip(emb, tok, strict=True))
+
+        rows, _ = _through_cache(self._enc_cache, keys, self.CACHE_ROWS, encode)
         return torch.stack([r[0] for r in rows]), torch.stack([r[1] for r in rows])
 
     @abstractmethod
@@ -242,17 +237,13 @@ class _Learned(ABC):
             ).digest()
             for o, m, t in zip(obs, mask, traj, strict=True)
         ]
-        rows = [self._cache.get(k) for k in keys]
-        todo = [i for i, r in enumerate(rows) if r is None]
-        self.cache_hits += len(keys) - len(todo)
-        self.rows_predicted += len(todo)
-        if todo:
+        def predict(todo: list[int]) -> list[tuple[np.ndarray, np.ndarray | None]]:
             img, conf = self._model(obs[todo], mask[todo], traj[todo], window)
-            for j, i in enumerate(todo):
-                rows[i] = (img[j], None if conf is None else conf[j])
-                self._cache[keys[i]] = rows[i]
-            while len(self._cache) > self.CACHE_ROWS:
-                self._cache.pop(next(iter(self._cache)))
+            return [(img[j], None if conf is None else conf[j]) for j in range(len(todo))]
+
+        rows, computed = _through_cache(self._cache, keys, self.CACHE_ROWS, predict)
+        self.cache_hits += len(keys) - computed
+        self.rows_predicted += computed
         img = np.stack([r[0] for r in rows])
         conf = None if rows[0][1] is None else np.stack([r[1] for r in rows])
         return img, conf
@@ -272,6 +263,7 @@ class _Learned(ABC):
                 self.resolution,
                 self.preset.cells,
                 self.preset.world_size,
+                whole=self.whole_map,
             )
         return Prediction(image=img, confidence=conf, threshold=self.threshold)
 
@@ -436,6 +428,7 @@ class AEMPredictor(_Learned):
     """
 
     deterministic = True
+    whole_map = True
 
     def __init__(
         self,
@@ -455,25 +448,6 @@ class AEMPredictor(_Learned):
         self.trajectory = trajectory
         self.threshold = float(rec.get("threshold", 0.8))
         self._to_device(self.traj, self.net)
-
-    def predict(
-        self, observed: np.ndarray, mask: np.ndarray, trajectories: np.ndarray
-    ) -> Prediction:
-        """Return the batch's predictions: one cascade over the whole map on the model grid."""
-        observed, mask, trajectories = check_batch(observed, mask, trajectories)
-        self.calls += 1
-        with torch.no_grad():
-            img, conf = predict_tiled(
-                self._cached_model,
-                observed,
-                mask,
-                trajectories,
-                self.resolution,
-                self.preset.cells,
-                self.preset.world_size,
-                whole=True,
-            )
-        return Prediction(image=img, confidence=conf, threshold=self.threshold)
 
     def _model(self, obs, mask, traj, window):
         b = _tensors(obs, mask, traj, self.device)

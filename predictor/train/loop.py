@@ -6,11 +6,11 @@ A run folder holds ``checkpoint.pt`` (models, optimiser, EMA, RNG states, loss h
 ``--resume`` continues from the checkpoint bit-for-bit: the batch generator's state is saved
 with it.
 
-Device and precision (`resolve_device`, `resolve_precision`): ``auto`` trains on CUDA when
-torch sees a GPU, else on the CPU; bf16 autocast where the device computes it natively (CUDA
-with bf16, CPUs with AVX512-BF16 or AMX), fp32 elsewhere (bf16 emulated on a plain AVX2 CPU
-made a CMTP step 10x slower). Checkpoints are saved with CPU tensors: they resume on any
-device.
+Device and precision (`predictor.device.resolve_device`, `resolve_precision`): ``auto``
+trains on CUDA when torch sees a GPU, else on the CPU; bf16 autocast where the device
+computes it natively (CUDA with bf16, CPUs with AVX512-BF16 or AMX), fp32 elsewhere (bf16
+emulated on a plain AVX2 CPU made a CMTP step 10x slower). Checkpoints are saved with CPU
+tensors: they resume on any device.
 
 Several processes (``torchrun --nproc-per-node N ...``, `distributed`): one process per rank,
 ``nccl`` on CUDA and ``gloo`` on the CPU; the trained modules are wrapped in
@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from predictor.device import resolve_device
 from testbed.core.config import ConfigError, RunFailed, UserError, check_range
 
 DeviceName = Literal["auto", "cpu", "cuda"]
@@ -63,32 +64,6 @@ def cpu_has_bf16() -> bool:
     cpu = getattr(torch, "cpu", None)
     checks = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
     return any(bool(getattr(cpu, name, lambda: False)()) for name in checks)
-
-
-def resolve_device(name: str, local_rank: int = 0, flag: str = "--device") -> torch.device:
-    """Return the torch device of ``--device`` ``name`` (auto, cpu or cuda) for the process
-    of local rank ``local_rank`` (its own GPU under torchrun); raise ConfigError naming
-    ``flag`` and the fix where CUDA is asked for and absent."""
-    if name not in ("auto", "cpu", "cuda"):
-        raise ConfigError(f"{flag} {name!r}: choose auto, cpu or cuda")
-    if name == "cpu":
-        return torch.device("cpu")
-    if not torch.cuda.is_available():
-        if name == "auto":
-            return torch.device("cpu")
-        build = torch.version.cuda and f"CUDA {torch.version.cuda}" or "a CPU-only build"
-        raise ConfigError(
-            f"{flag} cuda: torch {torch.__version__} ({build}) sees no CUDA GPU here; "
-            "install a CUDA build of torch on a GPU machine (README, GPU installs) or use "
-            f"{flag} cpu"
-        )
-    count = torch.cuda.device_count()
-    if local_rank >= count:
-        raise ConfigError(
-            f"{flag} {name}: local rank {local_rank} has no GPU of its own (this machine has "
-            f"{count}); start at most {count} processes per node (torchrun --nproc-per-node)"
-        )
-    return torch.device("cuda", local_rank)
 
 
 def resolve_precision(name: str, device: torch.device, flag: str = "--precision") -> str:

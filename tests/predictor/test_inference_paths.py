@@ -86,7 +86,7 @@ def test_a_cuda_device_on_a_machine_without_one_is_refused_by_name():
 
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA: the refusal cannot happen")
-    with pytest.raises(ConfigError, match=r"device 'cuda'.*no CUDA device.*--device cpu"):
+    with pytest.raises(ConfigError, match=r"--device cuda: .*sees no CUDA GPU.*--device cpu"):
         registry.make("unet-reg", resolution=0.1, device="cuda")
     p = registry.make("unet-reg", resolution=0.1, device="auto")
     assert p.device.type == "cpu"
