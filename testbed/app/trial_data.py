@@ -88,6 +88,7 @@ class CycleSampler:
         self.cells, self.extent, self.every, self.map_id = cells, extent, every, map_id
         self.cycle = 0
         self.samples: list[dict[str, Any]] = []
+        self._truth: np.ndarray | None = None
 
     def __call__(self, trial, active, obs, mask, traj) -> None:
         """Record the active robots' maps of this cycle (called by `Trial._plan`)."""
@@ -98,7 +99,9 @@ class CycleSampler:
         if (self.cycle - 1) % self.every:
             return
         grid = trial.terrain.grid
-        truth = grid.image()
+        if self._truth is None:  # the world does not change during a trial
+            self._truth = grid.image()
+        truth = self._truth
         n = max(1, int(round(self.extent / grid.resolution)))
         s = self.cells
         for k, i in enumerate(active):
