@@ -51,3 +51,17 @@ def obstacle_logits(
         with torch.no_grad():
             _, tokens = traj_enc(b["traj"])
     return net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float()
+
+
+def map_forward(
+    net, traj_enc, b: dict[str, torch.Tensor], tokens: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Return 4cnet's map network outputs: ``(map in [0, 1] with observed cells re-imposed,
+    obstacle logits)``, both ``[B, 1, S, S]`` (same inputs as unet-reg; ``tokens`` as in
+    `reg_forward`)."""
+    if tokens is None:
+        with torch.no_grad():
+            _, tokens = traj_enc(b["traj"])
+    out = net(torch.cat([b["observed"], b["mask"]], 1), None, tokens).float()
+    img = torch.where(b["mask"] > 0.5, b["observed"], torch.sigmoid(out[:, :1]))
+    return img, out[:, 1:2]

@@ -22,7 +22,7 @@ import torch
 from predictor.base import Prediction, check_batch
 from predictor.consistency import sample, sample_steps
 from predictor.device import resolve_device
-from predictor.forward import from_signed, mpn_cond, obstacle_logits, reg_forward
+from predictor.forward import from_signed, map_forward, mpn_cond, obstacle_logits, reg_forward
 from predictor.models import config_dict
 from predictor.presets import DEFAULT_PRESET, WEIGHTS, Preset, get_preset
 from predictor.tiling import predict_tiled, window_starts
@@ -47,7 +47,7 @@ def build_network(stem: str, cfg: Any, preset: Preset, token_dim: int = 0) -> to
         return cfg.build(1)
     if stem in ("mpn", "mpn_paper"):
         return cfg.denoiser(token_dim)
-    if stem in ("unet_reg", "obstacle_head"):
+    if stem in ("unet_reg", "obstacle_head", "map_net"):
         return cfg.build(token_dim)
     if stem == "cn":
         return cfg.build()
@@ -337,6 +337,7 @@ class FourCNet(_Learned):
         given: Given | None = None,
         use_mpn: bool = True,
         device: str = "cpu",
+        map_net: bool | str = "auto",
     ) -> None:
         super().__init__(preset, resolution, seed, device)
         self.name = name if use_cn else f"{name}-nocn"
@@ -344,6 +345,18 @@ class FourCNet(_Learned):
         p = self.preset
         self.traj, _ = load_traj_encoder(p, root, given)
         token_dim = self.traj.token_dim
+        # The map network (map + obstacle logits in one pass) replaces the prior and the
+        # obstacle head when the MPN is not used ("auto": when the weights folder has one).
+        self.map_net = None
+        has_map = (given is not None and "map_net" in given) or weights_path(
+            "map_net", p.name, root
+        ).is_file()
+        if not use_mpn and name != "4cnet-paper" and (
+            map_net is True or (map_net == "auto" and has_map)
+        ):
+            self.map_net, rec = load_network("map_net", p, root, token_dim, given)
+            self._init_map_net(rec, use_cn, obstacle_head, root, given)
+            return
         self.mpn, rec = load_network(stem, p, root, token_dim, given)
         self.prior_net = None
         if rec["config"].get("prior"):
@@ -376,7 +389,24 @@ class FourCNet(_Learned):
             self.name += "-nohead"
         self._to_device(self.traj, self.mpn, self.prior_net, self.cn, self.head)
 
+    def _init_map_net(self, rec: dict, use_cn: bool, obstacle_head, root, given) -> None:
+        """The rest of `__init__` for the map-network pipeline (deterministic)."""
+        self.mpn = self.prior_net = self.head = None
+        self.use_mpn = False
+        self.deterministic = True
+        self.steps = self.samples = 1
+        self.last_spread = None
+        self.threshold = float(rec.get("threshold", 0.8))
+        self.head_threshold = float(rec.get("head_threshold", 0.5))
+        self.use_head = obstacle_head is not False
+        if not self.use_head:
+            self.name += "-nohead"
+        self.cn = load_network("cn", self.preset, root, 0, given)[0] if use_cn else None
+        self._to_device(self.traj, self.map_net, self.cn)
+
     def _model(self, obs, mask, traj, window):
+        if self.map_net is not None:
+            return self._map_net_model(obs, mask, traj)
         b = _tensors(obs, mask, traj, self.device)
         n = len(obs)
         _, tokens = self._encode(b["traj"])  # the prior, the MPN and the head share it
@@ -414,6 +444,23 @@ class FourCNet(_Learned):
         conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
         return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
 
+    def _map_net_model(self, obs, mask, traj):
+        """One pass of the map network: its map, the obstacle decisions of its second output
+        (`head_combine`, as the separate head's) and the CN's confidence in its map."""
+        b = _tensors(obs, mask, traj, self.device)
+        _, tokens = self._encode(b["traj"])
+        own, logits = map_forward(self.map_net, self.traj, b, tokens)
+        img = own
+        if self.use_head:
+            img = head_combine(own, torch.sigmoid(logits), b["traj"], self.head_threshold,
+                               self.threshold)
+            img = torch.where(b["mask"] > 0.5, b["observed"], img)
+        if self.cn is None:
+            return img[:, 0].cpu().numpy(), None
+        conf = self.cn(torch.cat([own, b["traj"], b["mask"]], 1))
+        conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
+        return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
+
 
 class AEMPredictor(_Learned):
     """AEM / T-AEM: a fixed target window slid over the unknown region in a cascade.
@@ -448,6 +495,7 @@ class AEMPredictor(_Learned):
         self.trajectory = trajectory
         self.threshold = float(rec.get("threshold", 0.8))
         self._to_device(self.traj, self.net)
+        self.fast = self.net.for_inference()  # batch norms folded, channels-last
 
     def _model(self, obs, mask, traj, window):
         b = _tensors(obs, mask, traj, self.device)
@@ -464,14 +512,17 @@ class AEMPredictor(_Learned):
         img = b["observed"].clone()
         rows, cols = obs.shape[-2:]
         w = self.window
-        wins = [(r, c) for r in window_starts(rows, w) for c in window_starts(cols, w)]
+        rs, cs = window_starts(rows, w), window_starts(cols, w)
+        wins = [(r, c) for r in rs for c in cs]
+        parity = np.array([2 * (i % 2) + j % 2 for i in range(len(rs)) for j in range(len(cs))])
         share = torch.stack(
             [known[:, 0, r : r + w, c : c + w].mean((1, 2)) for r, c in wins], 1
-        )  # [n, windows]: observed share per window, per robot
-        order = torch.argsort(-share, dim=1, stable=True).cpu().numpy()
+        ).cpu().numpy()  # [n, windows]: observed share per window, per robot
+        index = np.arange(len(wins))
+        order = [np.lexsort((index, parity, -share[i])) for i in range(n)]
         levels = [cascade_levels(wins, order[i], w) for i in range(n)]
         for lv in range(max(len(x) for x in levels)):
-            todo, crops, targets = [], [], []
+            todo, crops, targets, robots, first = [], [], [], [], {}
             for i in range(n):
                 if lv >= len(levels[i]):
                     continue
@@ -479,16 +530,23 @@ class AEMPredictor(_Learned):
                     target = 1 - known[i : i + 1, :, r : r + w, c : c + w]
                     if target.sum() == 0:
                         continue
-                    todo.append((i, r, c))
-                    crops.append(img[i : i + 1, :, r : r + w, c : c + w])
-                    targets.append(target)
+                    # A window with nothing known yet has the same input as every other such
+                    # window (of the same robot for T-AEM): it is predicted once per level.
+                    row = len(crops)
+                    if target.min() > 0.5:
+                        row = first.setdefault(i if emb is not None else 0, row)
+                    todo.append((i, r, c, row))
+                    if row == len(crops):
+                        crops.append(img[i : i + 1, :, r : r + w, c : c + w])
+                        targets.append(target)
+                        robots.append(i)
             if not todo:
                 continue
             tgt = torch.cat(targets)
-            e = None if emb is None else emb[[i for i, _, _ in todo]]
-            pred = self.net(torch.cat([torch.cat(crops), tgt], 1), e)
-            for j, (i, r, c) in enumerate(todo):
+            e = None if emb is None else emb[robots]
+            pred = self.fast(torch.cat([torch.cat(crops), tgt], 1), e)
+            for i, r, c, row in todo:
                 sl = (slice(i, i + 1), slice(None), slice(r, r + w), slice(c, c + w))
-                img[sl] = torch.where(tgt[j : j + 1] > 0.5, pred[j : j + 1], img[sl])
+                img[sl] = torch.where(tgt[row : row + 1] > 0.5, pred[row : row + 1], img[sl])
                 known[sl] = 1.0
         return img[:, 0].cpu().numpy(), None

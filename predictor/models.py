@@ -103,6 +103,19 @@ class RegConfig:
 
 
 @dataclass(frozen=True)
+class MapNetConfig(RegConfig):
+    """4cnet's map network: unet-reg's U-Net with two outputs, the map's logits and the
+    obstacle logits, trained together (one forward pass gives both; the separate prior and
+    obstacle head of ``4cnet-cm`` take two)."""
+
+    def build(self, token_dim: int) -> UNet:
+        """Return the U-Net (input: observed image + mask; output: map and obstacle logits)."""
+        from predictor.nn.unet import UNet
+
+        return UNet(2, 2, self.channels, self.attn_levels, token_dim, "cross", self.norm, False)
+
+
+@dataclass(frozen=True)
 class CNConfig:
     """The confidence network."""
 

@@ -18,7 +18,15 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from predictor.data.presets import DataPreset
-from predictor.models import AEMConfig, CNConfig, EncoderConfig, MPNConfig, RegConfig, config_dict
+from predictor.models import (
+    AEMConfig,
+    CNConfig,
+    EncoderConfig,
+    MapNetConfig,
+    MPNConfig,
+    RegConfig,
+    config_dict,
+)
 from testbed.core.config import ConfigError
 
 PresetName = Literal["small", "paper"]
@@ -30,6 +38,7 @@ WEIGHTS: dict[str, str] = {
     "traj_encoder": "cmtp",
     "unet_reg": "reg",
     "obstacle_head": "obstacle",
+    "map_net": "map",
     "mpn": "mpn --variant 4cnet",
     "mpn_paper": "mpn --variant paper",
     "cn": "cn",
@@ -102,6 +111,7 @@ class Preset:
             "traj_encoder": self.encoder,
             "unet_reg": self.reg,
             "obstacle_head": self.reg,  # unet-reg's U-Net, fine-tuned with BCE + Dice
+            "map_net": MapNetConfig(**dataclasses.asdict(self.reg)),  # 4cnet: map + obstacles
             "mpn": dataclasses.replace(self.mpn, prior=True, residual=True),
             "mpn_paper": dataclasses.replace(self.mpn, prior=False, residual=False),
             "cn": self.cn,

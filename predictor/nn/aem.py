@@ -8,8 +8,11 @@ whole maps are predicted by a sliding-window cascade (``predictor.learned``).
 
 from __future__ import annotations
 
+import copy
+
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from predictor.nn.resnet import BasicBlock
 
@@ -60,3 +63,15 @@ class AEMNet(nn.Module):
             h = u["up"](h)
             h = u["block"](torch.cat([h, skips[-2 - j]], dim=1))
         return torch.sigmoid(self.head(h))
+
+    def for_inference(self) -> AEMNet:
+        """Return an eval-mode copy with every batch norm folded into its convolution, in
+        channels-last memory: the same outputs (to float rounding, about 1e-6), about 1.4x
+        faster on a CPU thread (`benchmarks/predictor_speed.py`). Inputs may stay NCHW."""
+        net = copy.deepcopy(self).eval()
+        net.stem[0] = fuse_conv_bn_eval(net.stem[0], net.stem[1])
+        net.stem[1] = nn.Identity()
+        for m in net.modules():
+            if isinstance(m, BasicBlock):
+                m.fold_batch_norm()
+        return net.to(memory_format=torch.channels_last)

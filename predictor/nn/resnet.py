@@ -30,6 +30,15 @@ class BasicBlock(nn.Module):
             else nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout))
         )
 
+    def fold_batch_norm(self) -> None:
+        """Fold each (eval-mode) batch norm into the convolution before it (inference only)."""
+        from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+        self.conv1, self.bn1 = fuse_conv_bn_eval(self.conv1, self.bn1), nn.Identity()
+        self.conv2, self.bn2 = fuse_conv_bn_eval(self.conv2, self.bn2), nn.Identity()
+        if isinstance(self.short, nn.Sequential):
+            self.short = fuse_conv_bn_eval(self.short[0], self.short[1])
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Return the block output."""
         y = torch.relu(self.bn1(self.conv1(x)))

@@ -52,18 +52,24 @@ def held_out(pred: Predictor, val: ArrayData, threshold: float) -> dict[str, flo
     return {k: float(np.nanmean(v)) for k, v in vals.items() if k.endswith("unobserved")}
 
 
-def calibrate_head(net, traj, val: ArrayData, mpn: Predictor | None) -> tuple[float, dict]:
+def calibrate_head(
+    net, traj, val: ArrayData, mpn: Predictor | None, logits=None
+) -> tuple[float, dict]:
     """Return the obstacle head's probability threshold and its held-out figures.
 
     With the MPN's own map (``mpn``, without any head): the threshold in `HEAD_THRESHOLDS`
     maximising the combined map's mean OIOU (`predictor.learned.head_combine`) among those
     whose MSE is no worse than the MPN's; without an MPN, the one maximising the head's own
     OIOU. The head (and ``traj``) run on the head's device; the figures on the CPU.
+    ``logits(net, traj, batch)`` gives the obstacle logits (default: the separate head's,
+    `predictor.forward.obstacle_logits`; the map network passes its second output and its
+    own map as ``mpn``).
     """
     from predictor import metrics
     from predictor.forward import obstacle_logits
     from predictor.learned import _tensors, head_combine
 
+    logits = logits or obstacle_logits
     s = calibration_set(val)
     truth, mask, traj_img, obs = s["truth"], s["mask"], s["traj"], s["obs"]
     n = len(truth)
@@ -71,7 +77,7 @@ def calibrate_head(net, traj, val: ArrayData, mpn: Predictor | None) -> tuple[fl
     with torch.no_grad():
         b = _tensors(obs, mask, traj_img)
         on_dev = {k: v.to(dev) for k, v in b.items()}
-        prob = torch.sigmoid(obstacle_logits(net, traj.to(dev), on_dev)).cpu()
+        prob = torch.sigmoid(logits(net, traj.to(dev), on_dev)).cpu()
     if mpn is None:
         p = prob[:, 0].numpy()
         scores = [float(np.nanmean(metrics.oiou(p, truth, ~mask, t))) for t in HEAD_THRESHOLDS]
@@ -80,17 +86,19 @@ def calibrate_head(net, traj, val: ArrayData, mpn: Predictor | None) -> tuple[fl
     base = _images(mpn, s)
     own = metrics.evaluate(base, truth, mask, traj_img, mpn.threshold)
     own_mse = float(np.nanmean(own["mse_unobserved"]))
-    best_t, best = None, None
+    best_t, best, results = None, None, {}
     for t in HEAD_THRESHOLDS:
         img = head_combine(torch.from_numpy(base)[:, None], prob, b["traj"], t, mpn.threshold)
         img = np.where(mask, obs, img[:, 0].numpy())
         vals = metrics.evaluate(img, truth, mask, traj_img, mpn.threshold)
         res = {k: float(np.nanmean(v)) for k, v in vals.items() if k.endswith("unobserved")}
+        results[t] = res
         if res["mse_unobserved"] <= own_mse and (
             best is None or res["oiou_unobserved"] > best["oiou_unobserved"]
         ):
             best_t, best = t, res
     if best is None:  # no threshold keeps the MSE: the highest one changes the fewest cells
-        best_t, best = HEAD_THRESHOLDS[-1], {}
+        best_t = HEAD_THRESHOLDS[-1]
+        best = results[best_t]
     own = {f"mpn_{k}": float(np.nanmean(v)) for k, v in own.items() if k.endswith("unobserved")}
     return best_t, {**best, **own, "samples": n}

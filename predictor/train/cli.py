@@ -47,7 +47,8 @@ class TrainArgs:
     """The flags of ``fourcnet train NET``."""
 
     net: Positional[NetName]
-    """Network to train: cmtp, reg, mpn, cn, aem, taem or obstacle (4cnet's obstacle head)."""
+    """Network to train: cmtp, reg, mpn, cn, aem, taem, obstacle (4cnet-cm's obstacle head) or map
+    (4cnet's map network: map and obstacle decisions in one pass)."""
     preset: PresetName = DEFAULT_PRESET
     """Preset: the map grid and every network's architecture (predictor.presets)."""
     data: Path = Path("data/small")
@@ -81,7 +82,8 @@ class TrainArgs:
     cn_depth: int | None = None
     """cn ablation: conv blocks per side (None: the preset's)."""
     calibrate_only: bool = False
-    """reg/mpn/aem/taem/obstacle: refit the weights' threshold and metrics on val; no training."""
+    """reg/mpn/aem/taem/obstacle/map: refit the weights' threshold and metrics on val; no
+    training."""
     run_dir: Path | None = None
     """Run folder (None: a new runs/out/train/<name>_<preset>__<time>/)."""
     resume: bool = False
@@ -410,12 +412,31 @@ def _run(
         meta["threshold"], meta["held_out"] = calibration.calibrate_head(
             out.net, job.traj, val, _mpn_if_present(job)
         )
+    elif spec.calibration == "map":
+        given = {stem: (out.net, {"config": config, **meta})}
+        _calibrate_map(job, spec, stem, meta, given, out.held_out)
     side = save_weights(out.net, wdir / f"{stem}_{preset.name}", config, meta)  # the one save
     shutil.copy(run_dir / "loss.png", wdir / f"{stem}_{preset.name}_loss.png")
     print(
         f"wrote {side.with_suffix('.safetensors')} ({n_params(out.net) / 1e6:.2f} M params, "
         f"{tr.step} steps, {time.time() - t0:.0f} s); metrics {json.dumps(meta['held_out'])}"
     )
+
+
+def _calibrate_map(job: Job, spec: NetSpec, stem: str, meta: dict, given, held: dict) -> None:
+    """Fit the map network's two thresholds on the validation maps into ``meta``: the map's
+    obstacle threshold (as unet-reg's), then the obstacle output's probability threshold
+    against the network's own map (as the separate head's against the MPN's)."""
+    from predictor.forward import map_forward
+    from predictor.train import calibration
+
+    pred = spec.calibrator(stem, job.preset, job.args.seed, job.wdir, given, job.device)
+    meta["threshold"], meta["threshold_oiou"] = calibration.calibrate(pred, job.val)
+    pred.threshold = meta["threshold"]
+    meta["head_threshold"], head = calibration.calibrate_head(
+        pred.map_net, job.traj, job.val, pred, logits=lambda n, t, b: map_forward(n, t, b)[1]
+    )
+    meta["held_out"] = {**held, **head}
 
 
 def _mpn_if_present(job: Job):
@@ -442,6 +463,9 @@ def _recalibrate(job: Job, spec: NetSpec, stem: str) -> None:
         meta["threshold"], meta["held_out"] = calibration.calibrate_head(
             net, job.traj, val, _mpn_if_present(job)
         )
+    elif spec.calibration == "map":
+        net, _ = job.load(stem)
+        _calibrate_map(job, spec, stem, meta, {stem: (net, meta)}, {})
     else:
         pred = spec.calibrator(stem, job.preset, job.args.seed, job.wdir, {}, job.device)
         meta["threshold"], meta["threshold_oiou"] = calibration.calibrate(pred, val)

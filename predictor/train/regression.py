@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from predictor.forward import obstacle_logits, reg_forward
+from predictor.forward import map_forward, obstacle_logits, reg_forward
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
@@ -171,3 +171,65 @@ def train_obstacle_head(
     return _train_unet(
         "obstacle-head", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress
     )
+
+
+MAP_NET_OBSTACLE_WEIGHT = 0.05
+"""Weight of BCE + Dice against the map's masked MSE in the map network's loss: the held-out
+MSE of a [0, 1] map is about 0.04 and BCE + Dice about 0.8, so both terms start equal."""
+
+
+def map_net_init(net, reg) -> None:
+    """Warm-start 4cnet's map network from unet-reg ``reg``: the trunk and the map output are
+    unet-reg's; the obstacle output starts as a steep copy of the map logit centred on 0.6
+    (unet-reg's calibrated obstacle threshold), so the first decisions are unet-reg's."""
+    state = reg.state_dict()
+    own = net.state_dict()
+    for k, v in state.items():
+        if not k.startswith("out."):
+            own[k].copy_(v)
+    gain, centre = 4.0, float(np.log(0.6 / 0.4))
+    with torch.no_grad():
+        own["out.weight"][0].copy_(state["out.weight"][0])
+        own["out.bias"][0].copy_(state["out.bias"][0])
+        own["out.weight"][1].copy_(gain * state["out.weight"][0])
+        own["out.bias"][1].copy_(gain * (state["out.bias"][0] - centre))
+    net.load_state_dict(own)
+
+
+def train_map_net(
+    train_data: ArrayData,
+    preset: Preset,
+    traj_enc,
+    cfg: TrainConfig,
+    run_dir: Path,
+    init=None,
+    resume: bool = False,
+    progress: bool = True,
+):
+    """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``)
+    with masked MSE on the map plus `MAP_NET_OBSTACLE_WEIGHT` x (BCE + Dice) on the obstacle
+    logits, both over the unobserved cells; return ``(net, trainer)``."""
+    torch.manual_seed(cfg.seed)
+    net = preset.weights_config("map_net").build(traj_enc.token_dim)
+    if init is not None:
+        map_net_init(net, init)
+    tr = Trainer("map-net", {"net": net}, cfg, run_dir)
+    traj_enc.eval().to(tr.device)
+    if resume:
+        tr.resume()
+    pool, fwd = tr.shard(np.arange(len(train_data))), tr.wrapped["net"]
+
+    def step() -> float:
+        b = tr.to_device(train_data.sample(tr.draw(pool, cfg.batch), tr.rng))
+        region = 1 - b["mask"]
+        with tr.autocast():
+            img, logits = map_forward(fwd, traj_enc, b)
+        target = (b["truth"] > 0.9).float()  # obstacle cells are 255 in the truth image
+        mse = masked_mse(img.float(), b["truth"], region)
+        obstacle = bce_dice(logits.float(), target, region)
+        parts = {"mse": float(mse.detach()), "bce_dice": float(obstacle.detach())}
+        return tr.optimise(mse + MAP_NET_OBSTACLE_WEIGHT * obstacle, parts)
+
+    tr.run(step, progress=progress)
+    net.eval()
+    return net, tr

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from predictor.train.data import ArrayData
     from predictor.train.loop import TrainConfig, Trainer
 
-NetName = Literal["cmtp", "reg", "mpn", "cn", "aem", "taem", "obstacle"]
+NetName = Literal["cmtp", "reg", "mpn", "cn", "aem", "taem", "obstacle", "map"]
 """The networks ``fourcnet train`` trains (the keys of `SPECS`; a test keeps them equal)."""
 LossName = Literal["lpips-sobel", "mse", "pseudo-huber", "mse-sobel"]
 """The MPN's consistency distances (`predictor.losses.LOSSES`; a test keeps them equal)."""
@@ -110,7 +110,7 @@ class NetSpec:
     """Stems it uses when the weights folder has them (copied, not required)."""
     flags: tuple[str, ...] = ()
     """The network-specific flags (TrainArgs fields) that apply to it."""
-    calibration: Literal["threshold", "head"] | None = None
+    calibration: Literal["threshold", "head", "map"] | None = None
     """How the new weights are calibrated on the validation maps before they are saved."""
     calibrator: Calibrator | None = None
     """For ``threshold``: the predictor around the new network whose threshold is fitted."""
@@ -154,6 +154,16 @@ def _fit_obstacle(job: Job) -> Trained:
     net, tr = train_obstacle_head(job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume)
     meta = {"init": "unet_reg", "loss": "bce+dice"}
     return Trained(net, tr, p.weights_config("obstacle_head"), meta)
+
+
+def _fit_map(job: Job) -> Trained:
+    from predictor.train.regression import MAP_NET_OBSTACLE_WEIGHT, train_map_net
+
+    init, _ = job.load("unet_reg")
+    p, a = job.preset, job.args
+    net, tr = train_map_net(job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume)
+    meta = {"init": "unet_reg", "loss": f"mse + {MAP_NET_OBSTACLE_WEIGHT} (bce+dice)"}
+    return Trained(net, tr, p.weights_config("map_net"), meta)
 
 
 def mpn_config(preset: Preset, args: TrainArgs) -> Any:
@@ -227,6 +237,19 @@ def _aem_predictor(trajectory: bool) -> Calibrator:
         return AEMPredictor(trajectory, preset.name, None, seed, root, given, device=device)
 
     return make
+
+
+def _map_predictor(
+    stem: str, preset: Preset, seed: int, root: Path, given: Given, device: str
+) -> Predictor:
+    """4cnet's map network alone (its map, no obstacle decisions, no CN): what the map
+    threshold and the obstacle threshold are fitted on."""
+    from predictor.learned import FourCNet
+
+    return FourCNet(
+        "4cnet", preset.name, None, seed, use_cn=False, root=root, obstacle_head=False,
+        given=given, use_mpn=False, device=device, map_net=True,
+    )
 
 
 def mpn_predictor(
@@ -346,6 +369,19 @@ SPECS: dict[str, NetSpec] = {
             _fit_obstacle,
             optional=("mpn",),  # calibrates the head against the MPN's map when present
             calibration="head",
+        ),
+        NetSpec(
+            "map",
+            "4cnet's map network: map and obstacle logits in one pass (warm-started from "
+            "unet-reg)",
+            lambda a: "map_net",
+            {"map_net": ("traj_encoder", "unet_reg")},
+            6000,
+            32,
+            3e-4,
+            _fit_map,
+            calibration="map",
+            calibrator=_map_predictor,
         ),
     )
 }

@@ -156,6 +156,56 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     assert np.all((u >= t + HEAD_MARGIN - 1e-6) | (u <= t - HEAD_MARGIN + 1e-6))
     assert np.all(img[mask] == 0.3)
     assert FourCNet(resolution=7.5 / 32, root=w, use_cn=False, obstacle_head=False).head is None
+    # The map network: warm-started from unet-reg, two thresholds fitted on val, and then
+    # 4cnet's pipeline (one pass gives the map and the obstacle decisions).
+    sep = FourCNet(resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False)
+    assert sep.map_net is None and sep.head is not None
+    assert main(["train", "map", "--steps", "2", "--run-dir", str(tmp_path / "mn"), *common]) == 0
+    side = json.loads((w / "map_net_small.json").read_text())
+    assert side["init"] == "unet_reg" and 0.4 <= side["threshold"] <= 0.9
+    assert 0.1 <= side["head_threshold"] <= 0.9 and "oiou_unobserved" in side["held_out"]
+    one = FourCNet(resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False)
+    assert one.map_net is not None and one.prior_net is None and one.head is None
+    assert one.threshold == side["threshold"] and one.head_threshold == side["head_threshold"]
+    img = one.predict(obs, mask, np.zeros_like(obs)).image
+    u, t = img[~mask], one.threshold
+    assert np.all((u >= t + HEAD_MARGIN - 1e-6) | (u <= t - HEAD_MARGIN + 1e-6))
+    assert np.all(img[mask] == 0.3)
+    own = FourCNet(resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False, obstacle_head=False)
+    assert own.name == "4cnet-nocn-nohead" and not np.array_equal(
+        own.predict(obs, mask, np.zeros_like(obs)).image, img
+    )
+    # `map_net=False` keeps the separate prior and head (and the MPN selects them always).
+    kw = {"resolution": 7.5 / 32, "root": w, "use_cn": False}
+    assert FourCNet(**kw, use_mpn=False, map_net=False).map_net is None
+    assert FourCNet(**kw).map_net is None
+
+
+def test_map_net_starts_as_unet_reg_and_learns_both_outputs():
+    from predictor.forward import map_forward, reg_forward
+    from predictor.presets import get_preset
+    from predictor.train.regression import map_net_init
+
+    p = get_preset("small")
+    torch.manual_seed(0)
+    reg = p.reg.build(16)
+    net = p.weights_config("map_net").build(16)
+    map_net_init(net, reg)
+    b = {
+        "observed": torch.rand(2, 1, 64, 64) * 0.4,
+        "mask": (torch.rand(2, 1, 64, 64) > 0.7).float(),
+        "traj": torch.zeros(2, 1, 64, 64),
+    }
+    b["observed"] = b["observed"] * b["mask"]
+    tokens = torch.randn(2, 16, 16)
+    with torch.no_grad():
+        img, logits = map_forward(net, None, b, tokens)
+        want = reg_forward(reg, None, b, tokens)
+    assert img.shape == logits.shape == (2, 1, 64, 64)
+    torch.testing.assert_close(img, want)  # the map output is unet-reg's
+    # The obstacle output says "obstacle" exactly where unet-reg's map exceeds 0.6.
+    raw = torch.sigmoid(reg(torch.cat([b["observed"], b["mask"]], 1), None, tokens))
+    assert torch.equal(logits > 0, raw > 0.6)
 
 
 def test_head_combine_keeps_heights_decides_obstacles_and_frees_driven_cells():
@@ -179,7 +229,7 @@ def test_train_help_is_typed_and_shows_each_networks_defaults(capsys):
         train_main(["--help"], "fourcnet train")
     assert exit_.value.code == 0
     text = capsys.readouterr().out
-    assert "{cmtp,reg,mpn,cn,aem,taem,obstacle}" in text and "--preset {small,paper}" in text
+    assert "{cmtp,reg,mpn,cn,aem,taem,obstacle,map}" in text and "--preset {small,paper}" in text
     assert "--precision {auto,fp32,bf16}" in text and "--device {auto,cpu,cuda}" in text
     assert "--cond {None,cross,concat,none}" in text
     assert "mpn: the map prediction network" in text and "6000 steps of 32" in text

@@ -92,6 +92,20 @@ def test_a_cuda_device_on_a_machine_without_one_is_refused_by_name():
     assert p.device.type == "cpu"
 
 
+def test_aem_inference_copy_folds_batch_norm_with_the_same_outputs():
+    import torch
+
+    p = registry.make("taem", resolution=0.1)
+    x = torch.rand(5, 2, 24, 24)
+    emb = torch.randn(5, p.preset.encoder.embed_dim)
+    with torch.no_grad():
+        want = p.net(x, emb)
+        got = p.fast(x, emb)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in p.fast.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in p.net.modules())  # untouched
+    torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-4)
+
+
 def test_cascade_levels_give_the_one_window_at_a_time_result(monkeypatch):
     from predictor import learned
 
