@@ -31,7 +31,7 @@ $(STAMP): pyproject.toml Makefile requirements-nodeps.txt
 clean:
 	rm -rf $(VENV) runs/out
 
-# Reproduce the shipped small-preset weights (about 2 CPU-hours on 2 cores; see docs/training.md).
+# Reproduce the shipped small-preset weights (about 3 hours on 2 cores; see docs/training.md).
 .PHONY: weights
 weights: $(STAMP)
 	$(VENV)/bin/fourcnet data generate --preset small --out data/small
@@ -41,6 +41,8 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-mpn --data data/small --out data/small-pm
 	$(VENV)/bin/fourcnet train cn --minutes 3 --promote
 	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote
+	$(VENV)/bin/fourcnet data from-trials runs/trial_data.toml --out data/trials
+	$(VENV)/bin/fourcnet train map --data data/small --mix data/trials --mix-repeat 3 --minutes 50 --promote
 	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12 --promote
 	$(VENV)/bin/fourcnet train aem --minutes 4 --promote
 	$(VENV)/bin/fourcnet train taem --minutes 4 --promote

@@ -97,8 +97,19 @@ class Belief:
 
     @cached_property
     def _decoded(self) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(heights in m, obstacle mask)`` decoded once from the image."""
-        return image_to_heights(self.image, self.threshold, self.z_max)
+        """Return ``(heights in m, obstacle mask)`` decoded once from the image.
+
+        Predicted cells are obstacles above the predictor's `threshold`; observed cells hold
+        measured values (terrain at most `TERRAIN_SCALE`, obstacles 1.0) and are decided by
+        the ground-truth rule, because a calibrated threshold may lie below the highest
+        terrain (0.40 for 4cnet-paper, 0.55 for 4cnet) and would wall off observed hilltops.
+        """
+        heights, predicted = image_to_heights(self.image, self.threshold, self.z_max)
+        measured = image_to_heights(self.image, OBSTACLE_THRESHOLD, self.z_max)
+        observed = np.asarray(self.observed, dtype=bool)
+        obstacles = np.where(observed, measured[1], predicted)
+        heights = np.where(observed, measured[0], heights).astype(np.float32)
+        return heights, obstacles
 
     @property
     def heights(self) -> np.ndarray:

@@ -77,12 +77,14 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "unet-reg": _learned("reg"),
     "aem": _learned("aem", trajectory=False),
     "taem": _learned("aem", trajectory=True),
-    # The shipped 4CNet pipeline: CMTP tokens -> unet-reg prior -> obstacle head -> CN. The
-    # consistency MPN does not change the prior measurably (docs/training.md), so it is off
-    # by default and selectable as 4cnet-cm.
+    # The shipped 4CNet pipeline: CMTP tokens -> the map network (map and obstacle decisions
+    # in one pass) -> CN. The consistency MPN does not change its prior measurably
+    # (docs/training.md), so it is off by default and selectable as 4cnet-cm.
     "4cnet": _learned("4cnet", name="4cnet", use_mpn=False),
     "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False, use_mpn=False),
     "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False, use_mpn=False),
+    # Session 4's pipeline: the unet-reg prior and the separate obstacle head (two passes).
+    "4cnet-sep": _learned("4cnet", name="4cnet-sep", use_mpn=False, map_net=False),
     # With the consistency MPN sampling the map (mean of the sidecar's samples_default).
     "4cnet-cm": _learned("4cnet", name="4cnet-cm"),
     "4cnet-paper": _learned("4cnet", name="4cnet-paper"),

@@ -53,7 +53,7 @@ def held_out(pred: Predictor, val: ArrayData, threshold: float) -> dict[str, flo
 
 
 def calibrate_head(
-    net, traj, val: ArrayData, mpn: Predictor | None, logits=None
+    net, traj, val: ArrayData, mpn: Predictor | None, logits=None, mse_tolerance: float = 0.0
 ) -> tuple[float, dict]:
     """Return the obstacle head's probability threshold and its held-out figures.
 
@@ -61,7 +61,9 @@ def calibrate_head(
     maximising the combined map's mean OIOU (`predictor.learned.head_combine`) among those
     whose MSE is no worse than the MPN's; without an MPN, the one maximising the head's own
     OIOU. The head (and ``traj``) run on the head's device; the figures on the CPU.
-    ``logits(net, traj, batch)`` gives the obstacle logits (default: the separate head's,
+    ``mse_tolerance``: the MSE may exceed the MPN's by this share (the map network, whose
+    obstacle output is less sharp than a separate head's, uses 0.005). When no threshold
+    qualifies, the one with the lowest MSE is taken. ``logits(net, traj, batch)`` gives the obstacle logits (default: the separate head's,
     `predictor.forward.obstacle_logits`; the map network passes its second output and its
     own map as ``mpn``).
     """
@@ -93,12 +95,12 @@ def calibrate_head(
         vals = metrics.evaluate(img, truth, mask, traj_img, mpn.threshold)
         res = {k: float(np.nanmean(v)) for k, v in vals.items() if k.endswith("unobserved")}
         results[t] = res
-        if res["mse_unobserved"] <= own_mse and (
+        if res["mse_unobserved"] <= own_mse * (1 + mse_tolerance) and (
             best is None or res["oiou_unobserved"] > best["oiou_unobserved"]
         ):
             best_t, best = t, res
-    if best is None:  # no threshold keeps the MSE: the highest one changes the fewest cells
-        best_t = HEAD_THRESHOLDS[-1]
+    if best is None:  # no threshold keeps the MSE: the one that costs the least
+        best_t = min(results, key=lambda t: results[t]["mse_unobserved"])
         best = results[best_t]
     own = {f"mpn_{k}": float(np.nanmean(v)) for k, v in own.items() if k.endswith("unobserved")}
     return best_t, {**best, **own, "samples": n}

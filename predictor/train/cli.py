@@ -423,6 +423,12 @@ def _run(
     )
 
 
+MAP_MSE_TOLERANCE = 0.005
+"""The map network's obstacle threshold may cost this share of its own map's MSE (its
+obstacle output is less sharp than the separate head's: on the validation maps OIOU rises
+from 0.222 to 0.238 for +0.24 % MSE at threshold 0.10, and no threshold keeps the MSE)."""
+
+
 def _calibrate_map(job: Job, spec: NetSpec, stem: str, meta: dict, given, held: dict) -> None:
     """Fit the map network's two thresholds on the validation maps into ``meta``: the map's
     obstacle threshold (as unet-reg's), then the obstacle output's probability threshold
@@ -434,7 +440,12 @@ def _calibrate_map(job: Job, spec: NetSpec, stem: str, meta: dict, given, held: 
     meta["threshold"], meta["threshold_oiou"] = calibration.calibrate(pred, job.val)
     pred.threshold = meta["threshold"]
     meta["head_threshold"], head = calibration.calibrate_head(
-        pred.map_net, job.traj, job.val, pred, logits=lambda n, t, b: map_forward(n, t, b)[1]
+        pred.map_net,
+        job.traj,
+        job.val,
+        pred,
+        logits=lambda n, t, b: map_forward(n, t, b)[1],
+        mse_tolerance=MAP_MSE_TOLERANCE,
     )
     meta["held_out"] = {**held, **head}
 

@@ -160,3 +160,17 @@ def test_belief_validates_shapes_and_decodes_heights():
     assert_allclose(belief.heights[0, :4], [0.0, 0.1, 0.2, 0.3], rtol=1e-6)
     assert belief.obstacles.sum() == 1 and belief.obstacles[2, 4]
     assert_allclose(belief.grid.cell_to_world(np.array([3, 0])), [0.5, 3.5])
+
+
+def test_observed_hilltops_stay_traversable_under_a_low_predictor_threshold():
+    # 4cnet-paper's calibrated threshold is 0.40 and 4cnet's 0.55, below the highest terrain
+    # (image 0.6 at z_max): an observed hilltop must not become a wall, a predicted one may.
+    image = np.full((4, 4), 0.58, np.float32)
+    image[0, 0] = 1.0  # an observed obstacle
+    observed = np.zeros((4, 4), bool)
+    observed[:2] = True
+    belief = Belief(image, observed, resolution=0.1, threshold=0.4)
+    assert belief.obstacles[0, 0] and not belief.obstacles[0, 1] and not belief.obstacles[1, 3]
+    assert belief.obstacles[2:].all()  # predicted cells follow the predictor's threshold
+    assert belief.heights[1, 1] == pytest.approx(0.58 / 0.6 * 0.3, rel=1e-5)
+    assert belief.heights[2, 2] == pytest.approx(0.3) and belief.heights[0, 0] == pytest.approx(0.3)

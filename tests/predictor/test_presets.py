@@ -17,7 +17,17 @@ from predictor.train.specs import SPECS, LossName, NetName
 from predictor.weights import WEIGHTS_DIR, WeightsError, save_weights
 from testbed.core.config import ConfigError
 
-SHIPPED = ("traj_encoder", "unet_reg", "obstacle_head", "mpn", "mpn_paper", "cn", "aem", "taem")
+SHIPPED = (
+    "traj_encoder",
+    "unet_reg",
+    "obstacle_head",
+    "map_net",
+    "mpn",
+    "mpn_paper",
+    "cn",
+    "aem",
+    "taem",
+)
 
 
 def test_presets_fix_grid_dataset_and_networks() -> None:

@@ -26,7 +26,7 @@ SHIPPED = ["unet-reg", "4cnet"]
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
-    for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head"):
+    for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head", "map_net"):
         assert weights_path(stem).is_file(), f"{weights_path(stem)} is not shipped"
     f = fixed_set
     pred = registry.make(name, None, resolution=get_preset("small").resolution, seed=0).predict(
@@ -44,7 +44,8 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
 
 
 @pytest.mark.parametrize(
-    "name", ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-paper", "unet-reg", "aem", "taem"]
+    "name",
+    ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-sep", "4cnet-paper", "unet-reg", "aem", "taem"],
 )
 def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
     from testbed.app.trial import Trial, TrialConfig
@@ -66,7 +67,7 @@ def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
 
 
 def test_shipped_4cnet_beats_unet_reg_on_obstacles_within_5_percent_mse(fixed_set):
-    # The obstacle head's measured effect (docs/training.md), checked on the fixed set.
+    # The map network's measured effect (docs/training.md), checked on the fixed set.
     f = fixed_set
     got = {}
     for name in ("unet-reg", "4cnet"):
