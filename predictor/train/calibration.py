@@ -63,9 +63,9 @@ def calibrate_head(
     OIOU. The head (and ``traj``) run on the head's device; the figures on the CPU.
     ``mse_tolerance``: the MSE may exceed the MPN's by this share (the map network, whose
     obstacle output is less sharp than a separate head's, uses 0.005). When no threshold
-    qualifies, the one with the lowest MSE is taken. ``logits(net, traj, batch)`` gives the obstacle logits (default: the separate head's,
-    `predictor.forward.obstacle_logits`; the map network passes its second output and its
-    own map as ``mpn``).
+    qualifies, the one with the lowest MSE is taken. ``logits(net, traj, batch)`` gives the
+    obstacle logits (default: the separate head's, `predictor.forward.obstacle_logits`; the
+    map network passes its second output and its own map as ``mpn``).
     """
     from predictor import metrics
     from predictor.forward import obstacle_logits
