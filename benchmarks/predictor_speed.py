@@ -5,7 +5,7 @@ prediction time per robot per planning cycle in 30 x 30 m trials (issue 10, item
                                          [--out benchmarks/out/predictor_speed.json]
 
 1. Modules of 4CNet (trajectory encoder, unet-reg prior, MPN at 1/2/4/30 steps, obstacle
-   head, CN) at batch 1 and 6, model grid 64 x 64.
+   head, CN, and the shipped 4cnet's map network) at batch 1 and 6, model grid 64 x 64.
 2. End to end on a 15 x 15 m robot map (150 x 150 at 0.1 m), batch 1 and 6 (robots), with
    the row and trajectory-token caches of the learned predictors switched off, so every
    call runs every network.
@@ -29,7 +29,7 @@ import torch
 
 from predictor import registry
 from predictor.consistency import sample, sample_steps
-from predictor.forward import mpn_cond, obstacle_logits, reg_forward
+from predictor.forward import map_forward, mpn_cond, obstacle_logits, reg_forward
 from predictor.learned import FourCNet
 from testbed.core.runio import write_json_atomic
 
@@ -44,8 +44,11 @@ def _median_ms(fn, repeats: int) -> float:
     return 1e3 * float(np.median(times))
 
 
-def _measure(p: FourCNet, b: int, rng: np.random.Generator, repeats: int) -> dict[str, float]:
-    """Return the latencies (ms) of every module at batch ``b``."""
+def _measure(
+    p: FourCNet, b: int, rng: np.random.Generator, repeats: int, m: FourCNet | None = None
+) -> dict[str, float]:
+    """Return the latencies (ms) of every module of ``p`` (4cnet-cm) and of ``m``'s map
+    network (4cnet) at batch ``b``."""
     s = 64
     obs = torch.from_numpy(rng.random((b, 1, s, s), dtype=np.float32))
     mask = (torch.from_numpy(rng.random((b, 1, s, s))) > 0.6).float()
@@ -69,6 +72,8 @@ def _measure(p: FourCNet, b: int, rng: np.random.Generator, repeats: int) -> dic
     if p.cn is not None:
         x = torch.cat([obs, traj, mask], 1)
         r["cn"] = _median_ms(lambda: p.cn(x), repeats)
+    if m is not None and m.map_net is not None:
+        r["map_network"] = _median_ms(lambda: map_forward(m.map_net, m.traj, batch), repeats)
     return r
 
 
@@ -132,15 +137,16 @@ def main() -> None:
     torch.set_grad_enabled(False)
     torch.set_num_threads(args.threads)
     p = FourCNet(resolution=15 / 64)
+    m = FourCNet(resolution=15 / 64, use_mpn=False)
     rows: dict[str, dict[str, float]] = {}
     rng = np.random.default_rng(0)
     for b in (1, 6):
-        rows[f"batch_{b}"] = _measure(p, b, rng, args.repeats)
+        rows[f"batch_{b}"] = _measure(p, b, rng, args.repeats, m)
     keys = list(rows["batch_1"])
     print(f"{'4cnet module (ms)':>30} {'batch 1':>9} {'batch 6':>9}")
     for k in keys:
         print(f"{k:>30} {rows['batch_1'][k]:>9.1f} {rows['batch_6'][k]:>9.1f}")
-    names = ["4cnet", "4cnet-cm", "unet-reg", "aem", "taem", "inpaint"]
+    names = ["4cnet", "4cnet-sep", "4cnet-cm", "unet-reg", "aem", "taem", "inpaint"]
     e2e = {b: end_to_end(names, b, args.repeats, rng) for b in (1, 6)}
     print(f"\n{'end to end, 15 x 15 m (ms)':>30} {'batch 1':>9} {'batch 6':>9} {'per robot':>10}")
     for n in names:
@@ -165,7 +171,7 @@ def main() -> None:
         {
             "threads": args.threads,
             "cpu": platform.processor() or platform.machine(),
-            "modules_4cnet_cm": rows,
+            "modules_4cnet": rows,
             "end_to_end_ms": {f"batch_{b}": e2e[b] for b in (1, 6)},
             "in_loop_30m": loop,
             "targets": targets,

@@ -37,6 +37,9 @@ class GenerateArgs:
     """Dataset seed (terrains, robots, split)."""
     workers: int = min(2, os.cpu_count() or 1)
     """Worker processes."""
+    ray: str | None = None
+    """Generate the shards as Ray tasks instead: 'auto' (a running cluster or a new local one)
+    or a cluster address; every worker must see --out (a shared filesystem)."""
     resume: bool = True
     """Keep intact shards of the same generation; --no-resume rewrites every shard."""
     progress: bool = True
@@ -136,6 +139,7 @@ def generate_cmd(ns: GenerateArgs) -> int:
         workers=ns.workers,
         resume=ns.resume,
         progress=ns.progress,
+        ray=ns.ray,
     )
     c = manifest["counts"]
     print(f"wrote {c['total']} samples (train {c['train']}, test {c['test']}) to {ns.out}")

@@ -99,16 +99,49 @@ def _regenerate_hint(preset: DataPreset, count: int, seed: int, out: Path) -> st
     )
 
 
+def _shard_task(job: tuple) -> dict:
+    """`write_shard` of one ``(out, preset, seed, index, start, n, key)`` (a Ray task)."""
+    import os
+
+    from testbed.core.tasks import THREAD_ENV
+
+    os.environ.update(THREAD_ENV)
+    return write_shard(*job)
+
+
 def _run_shards(
     todo: list[tuple[int, int, int]],
     args: tuple[str, DataPreset, int],
     key: str,
     workers: int,
     bar: tqdm,
+    ray: str | None = None,
+    retries: int = 2,
 ) -> list[dict]:
-    """Return the records of the `todo` shards, generated in-process or by `workers` processes."""
+    """Return the records of the `todo` shards, generated in-process, by `workers` processes
+    or as Ray tasks (``ray``: ``auto`` or a cluster address; the workers must see ``out``,
+    e.g. on a shared filesystem). A shard that fails stops the generation with an error
+    naming it; finished shards stay and a rerun keeps them."""
     out, preset, seed = args
     records = []
+    if ray:
+        from testbed.core.tasks import ray_tasks
+
+        jobs = [(out, preset, seed, index, start, n, key) for index, start, n in todo]
+        for i, rec, error in ray_tasks(_shard_task, jobs, ray, retries):
+            if error is not None:
+                raise DatasetError(
+                    f"shard {shard_name(todo[i][0])} failed on Ray ({error}); finished shards "
+                    f"are kept in {out}: rerun the same command to resume"
+                )
+            if not (Path(out) / shard_name(rec["index"]) / "shard.json").is_file():
+                raise DatasetError(
+                    f"a Ray worker wrote {shard_name(rec['index'])} where this machine cannot "
+                    f"see it: --out {out} must be on a filesystem every worker shares"
+                )
+            records.append(rec)
+            bar.update(rec["count"])
+        return records
     if workers <= 1 or len(todo) <= 1:
         for index, start, n in todo:
             records.append(write_shard(out, preset, seed, index, start, n, key))
@@ -142,10 +175,12 @@ def generate(
     workers: int = 2,
     resume: bool = True,
     progress: bool = True,
+    ray: str | None = None,
 ) -> dict:
     """Return the manifest after generating `count` samples (default: the preset's) into `out_dir`.
 
-    Same ``(preset, count, seed)``, same bytes, whatever `workers`. With `resume`, complete
+    Same ``(preset, count, seed)``, same bytes, whatever `workers` (or ``ray``: the shards
+    as Ray tasks on ``auto`` or a cluster address, `_run_shards`). With `resume`, complete
     and intact shards from an earlier run with the same key are kept; without it every
     shard is rewritten. `progress` prints the expected size and shows a progress bar.
     Workers are spawned processes, so a script calling this with ``workers > 1`` needs the
@@ -191,7 +226,7 @@ def generate(
     with tqdm(
         total=count, initial=kept, unit="sample", desc="generate", disable=not progress
     ) as bar:
-        for rec in _run_shards(todo, (str(out), preset, seed), key, workers, bar):
+        for rec in _run_shards(todo, (str(out), preset, seed), key, workers, bar, ray):
             records[rec["index"]] = rec
     manifest = _manifest(preset, count, seed, out, [records[k] for k, _, _ in plan], key)
     write_json_atomic(out / MANIFEST, manifest)

@@ -39,6 +39,7 @@ from typing import Annotated, Any
 import tyro
 
 from testbed.core.config import ConfigError, load_toml, merge
+from testbed.core.tasks import THREAD_ENV, ray_tasks
 
 ENCODED = ("predictor", "world", "size", "robots", "layout", "budget", "seed")
 """Grid axes that TrialConfig.trial_id already spells; every other axis is added to the
@@ -49,8 +50,6 @@ RESULTS = ("team_coverage", "sweep_limit", "efficiency")
 """Summary values copied into results.csv: team coverage (% of the map), the sweep limit (the
 most coverage the budgets could buy, %) and efficiency (coverage as % of the sweep limit);
 read with ``.get`` so a summary without one leaves it empty."""
-THREAD_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-"""Thread limits of a worker: one trial per core."""
 DEFAULT_RETRIES = 2
 """Times a trial is resubmitted after its worker process died (not after it raised)."""
 _RUNNING = ".running"
@@ -597,37 +596,10 @@ def _ray_trial(spec: TrialSpec) -> dict[str, Any]:
 
 
 def _run_ray(specs: list[TrialSpec], address: str, retries: int) -> Iterator[dict[str, Any]]:
-    """Yield the rows of ``specs`` run as Ray tasks (``auto``: RAY_ADDRESS, the running local
-    cluster, or a new local instance; else the cluster at ``address``)."""
-    try:
-        import ray
-    except ImportError:
-        raise ConfigError("--ray needs Ray: pip install 'fourcnet[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        ray.init(
-            address=None if address == "auto" else address,
-            include_dashboard=False,
-            log_to_driver=False,
-            runtime_env={"env_vars": THREAD_ENV},
-        )
-    task = ray.remote(num_cpus=1, max_retries=retries)(_ray_trial)
-    refs = {task.remote(s): s for s in specs}
-    left = list(refs)
-    try:
-        while left:
-            done, left = ray.wait(left, num_returns=1)
-            for ref in done:
-                try:
-                    yield ray.get(ref)
-                except ray.exceptions.RayError as exc:  # worker or node lost past max_retries
-                    why = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0]}"[:300]
-                    yield _died_row(refs[ref], why)
-    finally:
-        for ref in left:
-            ray.cancel(ref, force=True)
-        if started:
-            ray.shutdown()
+    """Yield the rows of ``specs`` run as Ray tasks (`testbed.core.tasks.ray_tasks`); a
+    trial whose worker or node was lost past ``retries`` is a failed row."""
+    for i, row, error in ray_tasks(_ray_trial, specs, address, retries):
+        yield row if error is None else _died_row(specs[i], error)
 
 
 # -- the whole study -------------------------------------------------------------------------

@@ -25,6 +25,19 @@ def test_same_seed_same_bytes_whatever_the_workers(tiny_dir: Path, tmp_path: Pat
     assert one["split"] == two["split"] and one["key"] == two["key"]
 
 
+def test_ray_tasks_write_the_same_shards_as_local_workers(tiny_dir: Path, tmp_path: Path) -> None:
+    import ray  # the dev extra that `make install` installs
+
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        on_ray = generate(tmp_path / "ray", TINY, seed=SEED, progress=False, ray="auto")
+    finally:
+        ray.shutdown()
+    local = MapDataset(tiny_dir, split="all").manifest
+    assert [s["sha256"] for s in on_ray["shards"]] == [s["sha256"] for s in local["shards"]]
+    assert _files(tmp_path / "ray") == _files(tiny_dir)
+
+
 def test_make_map_samples_is_deterministic_and_seeded() -> None:
     a, b = make_map_samples(TINY, 7, 2), make_map_samples(TINY, 7, 2)
     other = make_map_samples(TINY, 8, 2)
