@@ -90,6 +90,10 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "4cnet-paper": _learned("4cnet", name="4cnet-paper"),
     # The MPN's own map (no head, no CN): what D_PM holds and the CN is trained to judge.
     "4cnet-mpn": _learned("4cnet", name="4cnet", use_cn=False, obstacle_head=False),
+    # The map network's own map (no obstacle decisions, no CN): the shipped CN's D_PM.
+    "4cnet-map": _learned(
+        "4cnet", name="4cnet-map", use_cn=False, obstacle_head=False, use_mpn=False, map_net=True
+    ),
 }
 
 

@@ -205,14 +205,28 @@ def _fit_cn(job: Job) -> Trained:
     from predictor.weights import read_sidecar
 
     a = job.args
-    # The CN judges the MPN's cells with the MPN's own calibrated threshold.
-    thr = float(read_sidecar(job.wdir / f"mpn_{job.preset.name}").get("threshold", 0.8))
+    # The CN judges D_PM's cells with the threshold of the predictor that made D_PM (its
+    # manifest records it); older D_PM folders without it: the MPN's calibrated threshold.
+    thr = _pm_threshold(a.pm_data)
+    if thr is None:
+        thr = float(read_sidecar(job.wdir / f"mpn_{job.preset.name}").get("threshold", 0.8))
     ccfg = job.preset.weights_config("cn")
     if a.cn_depth:
         ccfg = dataclasses.replace(ccfg, depth=a.cn_depth)
     net, tr = train_cn(job.data, job.preset, job.cfg, job.run_dir, thr, resume=a.resume, cn=ccfg)
     held_out = cn_metrics(net, job.val, thr) if tr.dist.main else {}  # rank 0 saves
     return Trained(net, tr, ccfg, {"mpn_threshold": thr}, held_out)
+
+
+def _pm_threshold(pm_data: Path) -> float | None:
+    """Return the obstacle threshold D_PM's predictor used (its manifest), or None."""
+    import json
+
+    try:
+        rec = json.loads((Path(pm_data) / "manifest.json").read_text())["predictor"]
+        return float(rec["threshold"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 def _mpn_stem(args: TrainArgs) -> str:
