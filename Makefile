@@ -38,11 +38,11 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet train cmtp --minutes 6 --promote
 	$(VENV)/bin/fourcnet train reg --minutes 12 --promote
 	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 12 --promote
-	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-mpn --data data/small --out data/small-pm
-	$(VENV)/bin/fourcnet train cn --minutes 3 --promote
 	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote
 	$(VENV)/bin/fourcnet data from-trials runs/trial_data.toml --out data/trials
 	$(VENV)/bin/fourcnet train map --data data/small --mix data/trials --mix-repeat 3 --minutes 50 --promote
+	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-map --data data/small --out data/small-pm-map
+	$(VENV)/bin/fourcnet train cn --pm-data data/small-pm-map --minutes 12 --promote
 	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12 --promote
 	$(VENV)/bin/fourcnet train aem --minutes 4 --promote
 	$(VENV)/bin/fourcnet train taem --minutes 4 --promote
