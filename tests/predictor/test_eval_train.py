@@ -144,9 +144,11 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     assert head["init"] == "unet_reg" and 0.1 <= head["threshold"] <= 0.9
     from predictor.learned import HEAD_MARGIN, FourCNet
 
-    obs = np.zeros((2, 32, 32), np.float32)
-    mask = np.zeros((2, 32, 32), bool)
-    mask[:, :12] = True
+    # A map on the model's own grid (64 cells of 0.234 m): no resampling, which would average
+    # the decisions of neighbouring cells across the margin.
+    obs = np.zeros((2, 64, 64), np.float32)
+    mask = np.zeros((2, 64, 64), bool)
+    mask[:, :24] = True
     obs[mask] = 0.3
     with_head = FourCNet(resolution=7.5 / 32, root=w, use_cn=False)
     assert with_head.head is not None
