@@ -311,10 +311,13 @@ class FourCNet(_Learned):
     """4CNet: CMTP trajectory tokens, the map (unet-reg prior, optionally refined by the
     consistency MPN), the obstacle head's obstacle decisions and the confidence network.
 
-    ``use_mpn=False`` (the shipped ``4cnet``) takes the prior as the map: measured on the
-    held-out maps the consistency MPN does not change it (docs/training.md: MSE 2820 vs
-    2823, OIOU and FSIM equal to three digits), and it costs most of a call, so the
-    pipeline without it is the best in the loop; the MPN stays selectable (``4cnet-cm``).
+    ``use_mpn=False`` takes the prior as the map: measured on the held-out maps the
+    consistency MPN does not change it (docs/training.md: MSE 2820 vs 2823, OIOU and FSIM
+    equal to three digits), and it costs most of a call; the MPN stays selectable
+    (``4cnet-cm``). Without the MPN, ``map_net`` ("auto": when the weights folder has
+    ``map_net_<preset>``, as the shipped one does) replaces the prior and the obstacle head
+    by the map network, one pass for the map and the obstacle logits (the shipped
+    ``4cnet``; ``map_net=False`` is ``4cnet-sep``).
     This pipeline is deterministic, so it shares the row cache of `_Learned`.
     ``use_mpn=True``: ``samples`` one-step (or ``steps``-step) samples are drawn batched and
     the map is their mean; after a call ``last_spread`` holds their per-cell standard

@@ -119,7 +119,9 @@ def test_watchdog_stops_a_silent_robot() -> None:
 def test_bad_payloads_are_counted_and_the_server_keeps_running() -> None:
     import zenoh
 
-    served = Served(max_time=2.0, rate=4.0)
+    # Real time (2 s of wall time): at 4x the run could end before the last bad payloads
+    # arrived on a loaded machine (seen once in a fresh-clone `make test`).
+    served = Served(max_time=2.0, rate=1.0)
     client = Client(served.port)
     z = client.ctx.session
     h = messages.type_hash
