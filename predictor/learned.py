@@ -440,10 +440,15 @@ class FourCNet(_Learned):
             p = torch.sigmoid(obstacle_logits(self.head, self.traj, b, tokens))
             img = head_combine(img, p, b["traj"], self.head_threshold, self.threshold)
         img = torch.where(b["mask"] > 0.5, b["observed"], img)
+        # The CN judges the map before the head, as it was trained to (D_PM has no head).
+        return self._with_confidence(img, mpn_img, b)
+
+    def _with_confidence(self, img, judged, b) -> tuple[np.ndarray, np.ndarray | None]:
+        """Return ``img`` and the CN's confidence in ``judged`` (the map before obstacle
+        decisions, as D_PM holds it; 1 on observed cells), or None without a CN."""
         if self.cn is None:
             return img[:, 0].cpu().numpy(), None
-        # The CN judges the map before the head, as it was trained to (D_PM has no head).
-        conf = self.cn(torch.cat([mpn_img, b["traj"], b["mask"]], 1))
+        conf = self.cn(torch.cat([judged, b["traj"], b["mask"]], 1))
         conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
         return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
 
@@ -458,11 +463,7 @@ class FourCNet(_Learned):
             img = head_combine(own, torch.sigmoid(logits), b["traj"], self.head_threshold,
                                self.threshold)
             img = torch.where(b["mask"] > 0.5, b["observed"], img)
-        if self.cn is None:
-            return img[:, 0].cpu().numpy(), None
-        conf = self.cn(torch.cat([own, b["traj"], b["mask"]], 1))
-        conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
-        return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
+        return self._with_confidence(img, own, b)
 
 
 class AEMPredictor(_Learned):

@@ -33,13 +33,20 @@ def _train_unet(
     init=None,
     resume: bool = False,
     progress: bool = True,
+    stem: str = "unet_reg",
+    warm_start=None,
 ):
-    """Train a full-map U-Net of the preset's ``reg`` shape (optionally starting from
-    ``init``'s weights) on ``loss_fn(net, batch, autocast)``; return ``(net, trainer)``."""
+    """Train a full-map U-Net built by weights ``stem``'s config (unet-reg's shape, or the
+    map network's) on ``loss_fn(net, batch, autocast) -> (loss, logged parts | None)``;
+    return ``(net, trainer)``. With ``init``, the network starts from its weights:
+    ``warm_start(net, init)``, by default a plain copy of the state dict."""
     torch.manual_seed(cfg.seed)
-    net = preset.reg.build(traj_enc.token_dim)
+    net = preset.weights_config(stem).build(traj_enc.token_dim)
     if init is not None:
-        net.load_state_dict(init.state_dict())
+        if warm_start is None:
+            net.load_state_dict(init.state_dict())
+        else:
+            warm_start(net, init)
     tr = Trainer(name, {"net": net}, cfg, run_dir)
     traj_enc.eval().to(tr.device)
     if resume:
@@ -48,7 +55,8 @@ def _train_unet(
 
     def step() -> float:
         b = tr.to_device(train_data.sample(tr.draw(pool, cfg.batch), tr.rng))
-        return tr.optimise(loss_fn(fwd, b, tr.autocast))
+        loss, parts = loss_fn(fwd, b, tr.autocast)
+        return tr.optimise(loss, parts)
 
     tr.run(step, progress=progress)
     net.eval()
@@ -69,7 +77,7 @@ def train_reg(
     def loss(net, b, autocast) -> torch.Tensor:
         with autocast():
             pred = reg_forward(net, traj_enc, b)
-            return masked_mse(pred.float(), b["truth"], 1 - b["mask"])
+            return masked_mse(pred.float(), b["truth"], 1 - b["mask"]), None
 
     return _train_unet(
         "unet-reg", loss, train_data, preset, traj_enc, cfg, run_dir, None, resume, progress
@@ -166,7 +174,7 @@ def train_obstacle_head(
         target = (b["truth"] > 0.9).float()  # obstacle cells are 255 in the truth image
         with autocast():
             logits = obstacle_logits(net, traj_enc, b)
-        return bce_dice(logits.float(), target, 1 - b["mask"])
+        return bce_dice(logits.float(), target, 1 - b["mask"]), None
 
     return _train_unet(
         "obstacle-head", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress
@@ -209,27 +217,18 @@ def train_map_net(
     """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``)
     with masked MSE on the map plus `MAP_NET_OBSTACLE_WEIGHT` x (BCE + Dice) on the obstacle
     logits, both over the unobserved cells; return ``(net, trainer)``."""
-    torch.manual_seed(cfg.seed)
-    net = preset.weights_config("map_net").build(traj_enc.token_dim)
-    if init is not None:
-        map_net_init(net, init)
-    tr = Trainer("map-net", {"net": net}, cfg, run_dir)
-    traj_enc.eval().to(tr.device)
-    if resume:
-        tr.resume()
-    pool, fwd = tr.shard(np.arange(len(train_data))), tr.wrapped["net"]
 
-    def step() -> float:
-        b = tr.to_device(train_data.sample(tr.draw(pool, cfg.batch), tr.rng))
+    def loss(net, b, autocast):
         region = 1 - b["mask"]
-        with tr.autocast():
-            img, logits = map_forward(fwd, traj_enc, b)
+        with autocast():
+            img, logits = map_forward(net, traj_enc, b)
         target = (b["truth"] > 0.9).float()  # obstacle cells are 255 in the truth image
         mse = masked_mse(img.float(), b["truth"], region)
         obstacle = bce_dice(logits.float(), target, region)
         parts = {"mse": float(mse.detach()), "bce_dice": float(obstacle.detach())}
-        return tr.optimise(mse + MAP_NET_OBSTACLE_WEIGHT * obstacle, parts)
+        return mse + MAP_NET_OBSTACLE_WEIGHT * obstacle, parts
 
-    tr.run(step, progress=progress)
-    net.eval()
-    return net, tr
+    return _train_unet(
+        "map-net", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress,
+        stem="map_net", warm_start=map_net_init,
+    )
