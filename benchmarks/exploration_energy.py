@@ -38,6 +38,22 @@ def _csv(text: str) -> list[str]:
     return [v for v in text.split(",") if v]
 
 
+def _planner_fields(items: list[str], parser: argparse.ArgumentParser) -> dict:
+    """Return ``{field: value}`` of ``FIELD=VALUE`` items, values parsed as TOML scalars."""
+    import tomllib
+
+    out = {}
+    for item in items:
+        field, sep, value = item.partition("=")
+        if not sep or not field:
+            parser.error(f"--planner {item!r}: expected FIELD=VALUE, e.g. territory=starts")
+        try:
+            out[field] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[field] = value  # a bare word: a string choice such as starts
+    return out
+
+
 def run_cell(
     world: str,
     size: float,
@@ -46,6 +62,7 @@ def run_cell(
     seeds: list[int],
     utility: str,
     out_root: Path,
+    planner: dict | None = None,
 ) -> dict:
     """Return the mean figures of one (world, budget, predictor) cell over layouts x seeds."""
     rows = []
@@ -61,7 +78,7 @@ def run_cell(
                 "record": False,
                 "study": f"energy-{utility}",
                 "terrain": {"size": [size, size]},
-                "planner": {"utility": utility},
+                "planner": {"utility": utility, **(planner or {})},
             }
         )
         rows.append(Trial(cfg, out_root=out_root).run())
@@ -101,8 +118,16 @@ def main() -> None:
     p.add_argument("--predictors", default="oracle,npe")
     p.add_argument("--seeds", default="0,1")
     p.add_argument("--utility", default="visibility", help="planner utility: visibility, paper")
+    p.add_argument(
+        "--planner",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="PlannerConfig field for every trial (repeatable), e.g. territory=starts",
+    )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON report path")
     args = p.parse_args()
+    planner = _planner_fields(args.planner, p)
     seeds = [int(s) for s in _csv(args.seeds)]
     rows = []
     cols = (
@@ -124,7 +149,9 @@ def main() -> None:
         for world, budget, pred in itertools.product(
             _csv(args.worlds), _csv(args.budgets), _csv(args.predictors)
         ):
-            row = run_cell(world, args.size, budget, pred, seeds, args.utility, Path(tmp))
+            row = run_cell(
+                world, args.size, budget, pred, seeds, args.utility, Path(tmp), planner
+            )
             rows.append(row)
             print(
                 "  ".join(
@@ -137,6 +164,7 @@ def main() -> None:
         "machine": {"python": platform.python_version(), "processor": platform.processor()},
         "seeds": seeds,
         "layouts": list(LAYOUTS),
+        "planner": planner,
         "rows": rows,
     }
     write_json_atomic(args.out, report)

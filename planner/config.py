@@ -83,6 +83,19 @@ class PlannerConfig:
     about its sensing range around where it drove, and explores on near where it was last
     heard; > 0 and <= 20."""
 
+    territory: Literal["none", "starts"] = "starts"
+    """Split the world among the team before any radio contact (visibility utility).
+    ``"starts"`` (default): every robot knows the team's start positions (the deployment
+    plan, as a team is set down) and weights the unobserved cells nearer a teammate's start
+    than its own by `territory_weight`, so robots that have not met yet do not sweep the same
+    ground. Needs no radio; a robot alone, or one without the plan (the bridge), plans as
+    with ``"none"``. ``"none"``: a robot knows of its teammates only through the
+    trajectories it received (the behaviour before session 6)."""
+
+    territory_weight: float = 0.3
+    """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``);
+    in [0, 1]: 1 ignores territories, 0 never explores a teammate's."""
+
     rate_offset: float = 0.3
     """Energy units added to a candidate's path energy in the visibility utility's
     gain / (energy + rate_offset), so a near goal with a sliver of gain does not win by its
@@ -189,6 +202,8 @@ class PlannerConfig:
         check("view_step", 0.0, 5.0, lo_open=True)
         check("teammate_weight", 0.0, 1.0)
         check("teammate_radius", 0.0, 20.0, lo_open=True)
+        check_choice(n, "territory", self.territory, ("none", "starts"))
+        check("territory_weight", 0.0, 1.0)
         check("rate_offset", 0.0, 100.0)
         check("goal_spacing", 0.0, 20.0, lo_open=True)
         check_int("deep_rings", 1, 20)

@@ -62,6 +62,9 @@ class Belief:
     trajectories: float ``[H, W]``, nonzero on cells of teammate trajectory points this robot
         received (the trajectory image), or None; the visibility utility discounts what lies
         within sensing range of them.
+    territory: bool ``[H, W]``, True on the cells of this robot's own territory (nearer its
+        start than any teammate's, `territory_mask`), or None for no split; the visibility
+        utility weights the other cells by `PlannerConfig.territory_weight`.
     """
 
     image: np.ndarray
@@ -73,12 +76,13 @@ class Belief:
     threshold: float = OBSTACLE_THRESHOLD
     z_max: float = Z_MAX
     trajectories: np.ndarray | None = None
+    territory: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         shape = np.shape(self.image)
         if len(shape) != 2:
             raise ValueError(f"Belief.image must be 2-D, got shape {shape}")
-        for name in ("observed", "confidence", "obstacle_prob", "trajectories"):
+        for name in ("observed", "confidence", "obstacle_prob", "trajectories", "territory"):
             value = getattr(self, name)
             if value is not None and np.shape(value) != shape:
                 raise ValueError(f"Belief.{name} shape {np.shape(value)} != image shape {shape}")
@@ -252,7 +256,34 @@ def sweep_gain(belief: Belief, config: PlannerConfig) -> SweepGain:
             reach = config.teammate_radius / belief.resolution
             covered = ndimage.binary_dilation(points, structure=disc_offsets_mask(reach))
             weights[covered] *= config.teammate_weight
+    if belief.territory is not None and config.territory == "starts":
+        weights[~np.asarray(belief.territory, dtype=bool)] *= config.territory_weight
     return SweepGain(weights, belief.obstacles, radius, belief.resolution**2)
+
+
+def territory_mask(
+    shape: tuple[int, int],
+    resolution: float,
+    origin: tuple[float, float],
+    starts_xy: np.ndarray,
+    own: int,
+) -> np.ndarray:
+    """Return bool ``[H, W]``: cells whose centre is nearer start `own` than any other start.
+
+    `starts_xy` is ``[N, 2]`` world positions in metres (the team's start positions); ties go
+    to the lower index, so the N masks of a team partition the grid. With one start the whole
+    grid is the robot's.
+    """
+    starts = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
+    if not 0 <= own < starts.shape[0]:
+        raise ValueError(f"territory_mask: own = {own} is not an index of {starts.shape[0]} starts")
+    rows, cols = int(shape[0]), int(shape[1])
+    x = origin[0] + (np.arange(cols) + 0.5) * resolution
+    y = origin[1] + (np.arange(rows) + 0.5) * resolution
+    d2 = (x[None, None, :] - starts[:, 0, None, None]) ** 2 + (
+        y[None, :, None] - starts[:, 1, None, None]
+    ) ** 2
+    return np.argmin(d2, axis=0) == own
 
 
 def evaluate_goal(

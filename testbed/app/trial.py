@@ -17,7 +17,7 @@ import numpy as np
 
 from planner.config import PlannerConfig
 from planner.policy import ExplorationPolicy
-from planner.utility import Belief
+from planner.utility import Belief, territory_mask
 from predictor import metrics, registry
 from testbed.core.config import ConfigError, check_choice, check_range, to_dict
 from testbed.core.runio import SUMMARY, MetricsLog, StagedRun, write_json_atomic
@@ -173,6 +173,14 @@ class Trial:
             planner_cfg = dataclasses.replace(planner_cfg, sensor_range=cfg.sim.lidar_range)
         self.planner_config = planner_cfg
         self.policies = [ExplorationPolicy(planner_cfg) for _ in range(cfg.robots)]
+        g = self.terrain.grid
+        starts_xy = np.array([p[:2] for p in self.starts])
+        self.territories: list[np.ndarray | None] = [
+            territory_mask(g.shape, g.resolution, g.origin, starts_xy, i)
+            if planner_cfg.territory == "starts" and cfg.robots > 1
+            else None
+            for i in range(cfg.robots)
+        ]
         self.predictor = registry.make(
             cfg.predictor,
             self.terrain.grid,
@@ -214,6 +222,7 @@ class Trial:
                 threshold=pred.threshold,
                 z_max=g.z_max,
                 trajectories=traj[k],
+                territory=self.territories[i],
             )
             # Log the confidence the planner used: uniform (0) on predicted cells without a CN.
             self.last_prediction[i] = (pred.image[k], 1.0 - belief.uncertainty())

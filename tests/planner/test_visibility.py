@@ -8,7 +8,14 @@ import pytest
 from planner.config import PlannerConfig
 from planner.frontiers import find_frontiers
 from planner.policy import ExplorationPolicy
-from planner.utility import Belief, cost_field, evaluate_frontiers, evaluate_goal, sweep_gain
+from planner.utility import (
+    Belief,
+    cost_field,
+    evaluate_frontiers,
+    evaluate_goal,
+    sweep_gain,
+    territory_mask,
+)
 from planner.visibility import SweepGain, ray_table, viewpoints, visible, visible_reference
 
 RES = 0.1
@@ -170,3 +177,40 @@ def test_paper_mode_is_unchanged_by_the_new_fields():
 def test_bad_utility_names_the_field():
     with pytest.raises(ValueError, match="PlannerConfig.utility"):
         PlannerConfig(utility="greedy")
+
+
+def test_territory_masks_partition_the_grid_by_nearest_start():
+    starts = np.array([[0.5, 0.5], [5.5, 0.5], [3.0, 5.5]])
+    masks = [territory_mask((60, 60), RES, (0.0, 0.0), starts, i) for i in range(3)]
+    assert (np.sum(masks, axis=0) == 1).all()  # every cell belongs to exactly one robot
+    # Cell (row 5, col 5) is at (0.55, 0.55) m, nearest the first start.
+    assert masks[0][5, 5] and masks[1][5, 55] and masks[2][55, 30]
+    assert territory_mask((4, 4), RES, (0.0, 0.0), starts[:1], 0).all()
+    with pytest.raises(ValueError, match="own = 3"):
+        territory_mask((4, 4), RES, (0.0, 0.0), starts, 3)
+
+
+def test_teammate_territory_is_weighted_down_only_when_asked():
+    plain = _east_unknown()
+    # The north half (rows >= 30) is a teammate's territory.
+    own = np.zeros((60, 60), bool)
+    own[:30] = True
+    told = Belief(plain.image, plain.observed, RES, territory=own)
+    north = np.array([[50, 29]])
+    south = np.array([[10, 29]])
+    split = PlannerConfig(
+        utility="visibility", sensor_range=1.5, territory="starts", territory_weight=0.25
+    )
+    assert sweep_gain(told, split).gain(north) == pytest.approx(
+        0.25 * sweep_gain(plain, split).gain(north)
+    )
+    assert sweep_gain(told, split).gain(south) == pytest.approx(
+        sweep_gain(plain, split).gain(south)
+    )
+    # territory = "none" ignores the mask.
+    alone = PlannerConfig(utility="visibility", sensor_range=1.5, territory="none")
+    assert sweep_gain(told, alone).gain(north) == pytest.approx(
+        sweep_gain(plain, alone).gain(north)
+    )
+    with pytest.raises(ValueError, match="territory"):
+        PlannerConfig(territory="voronoi")
