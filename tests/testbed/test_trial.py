@@ -87,6 +87,18 @@ def test_oracle_covers_more_than_npe_in_the_garden(tmp_path):
     assert np.mean(cov["oracle"]) > np.mean(cov["npe"]) + 1.0, cov
 
 
+def test_each_robot_plans_in_the_territory_nearest_its_start(tmp_path):
+    cfg = TrialConfig(robots=3, terrain=TerrainConfig(size=(8.0, 8.0)), seed=1, record=False)
+    trial = Trial(cfg, out_root=tmp_path)
+    masks = np.stack(trial.territories)
+    assert masks.shape == (3, *trial.terrain.grid.shape)
+    assert (masks.sum(axis=0) == 1).all()  # the team's territories partition the world
+    for i, pose in enumerate(trial.starts):
+        assert masks[i][tuple(trial.terrain.grid.world_to_cell(np.array(pose[:2])))]
+    alone = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, territory="none"))
+    assert Trial(alone, out_root=tmp_path).territories == [None, None, None]
+
+
 def test_budget_rule_is_size_independent_and_ordered():
     base = TrialConfig()
     lo, med, hi = (budget_for(TrialConfig(budget=b)) for b in ("low", "medium", "high"))
