@@ -11,9 +11,12 @@ the learned predictors resample a robot's map (`predictor.tiling.resample`).
 The result is a map-trajectory dataset in the same store and manifest as ``fourcnet data
 generate`` (`predictor.data.store`), so `fourcnet eval` and `fourcnet train` read it
 unchanged. One shard per trial, written atomically; a rerun keeps every intact shard made
-from the same trial config (resumable). The split is by terrain: every trial of every
-``test_every``-th terrain (world and seed) is held out, so no held-out sample shows a
-terrain a network trained on (its samples are the val/test maps). The observed *image* of
+from the same trial config (resumable). The split is by heights: every trial of every
+``test_every``-th group of trials with the same terrain heights (same seed and terrain
+fields but the obstacles, `heights_groups`; ``garden`` and ``dense-garden`` of one seed are
+one group) is held out, so no held-out sample shows hills a network trained on (its
+samples are the val/test maps). Before session 6 the split was by world and seed, which
+leaked shared heights. The observed *image* of
 a sample is ``truth * mask`` (the store's convention), so LiDAR height noise of the robot's
 own map is not kept; masks, coverage and received trajectories are the robot's own.
 """
@@ -210,19 +213,9 @@ def from_trials(args: FromTrialsArgs) -> dict[str, Any]:
     for rec in records:
         rec["start"] = start
         start += rec["count"]
-    # Hold out whole terrains, not trials: trials of one world and seed share their terrain
-    # (the predictor, budget and layout axes do not change it), so a split by trial would
-    # test on terrains the network trained on.
-    terrains: dict[str, int] = {}
-    terrain_of = [
-        terrains.setdefault(
-            json.dumps({"terrain": spec.config["terrain"], "seed": spec.config["seed"]},
-                       sort_keys=True),
-            len(terrains),
-        )
-        for spec in specs
-    ]
-    held = set(range(args.test_every - 1, len(terrains), args.test_every)) or {len(terrains) - 1}
+    terrain_of = heights_groups([spec.config for spec in specs])
+    n_groups = max(terrain_of) + 1 if terrain_of else 0
+    held = set(range(args.test_every - 1, n_groups, args.test_every)) or {n_groups - 1}
     test_maps = [i for i, t in enumerate(terrain_of) if t in held]
     count = start
     n_test = sum(r["count"] for r in records if r["index"] in test_maps)
@@ -245,10 +238,11 @@ def from_trials(args: FromTrialsArgs) -> dict[str, Any]:
             "test_maps": len(test_maps),
         },
         "split": {
-            "by": "terrain (all trials of every test_every-th terrain)",
+            "by": "heights (all trials of every test_every-th group of trials whose terrain "
+            "heights are the same: same seed and terrain fields but the obstacles)",
             "test_fraction": 1 / args.test_every,
             "test_maps": test_maps,
-            "terrains": len(terrains),
+            "terrains": n_groups,
             "held_out_terrains": sorted(held),
         },
         **shard_table(fields, records, out),
@@ -258,6 +252,23 @@ def from_trials(args: FromTrialsArgs) -> dict[str, Any]:
     }
     write_json_atomic(out / MANIFEST, manifest)
     return manifest
+
+
+def heights_groups(configs: list[dict[str, Any]]) -> list[int]:
+    """Return, per trial config (`to_dict` form), the index of its heights group.
+
+    A world's heights depend on its seed and its terrain fields but not on its obstacles:
+    ``garden`` and ``dense-garden`` of one seed share their hills exactly. Holding out whole
+    terrains (world and seed) would so test on heights a network trained on; trials are
+    grouped by seed and terrain-without-obstacles instead, in order of first appearance.
+    """
+    groups: dict[str, int] = {}
+    out = []
+    for cfg in configs:
+        terrain = {k: v for k, v in dict(cfg["terrain"]).items() if k != "obstacles"}
+        key = json.dumps({"terrain": terrain, "seed": cfg["seed"]}, sort_keys=True, default=str)
+        out.append(groups.setdefault(key, len(groups)))
+    return out
 
 
 def run_from_trials(args: FromTrialsArgs) -> int:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from predictor.data.store import MapDataset
-from testbed.app.trial_data import FromTrialsArgs, from_trials, resample_truth
+from testbed.app.trial_data import FromTrialsArgs, from_trials, heights_groups, resample_truth
 from testbed.core.config import ConfigError
 
 STUDY = """
@@ -79,6 +79,18 @@ def test_worlds_smaller_than_the_window_are_refused_by_name(tmp_path):
     with pytest.raises(ConfigError, match=r"6 x 6 m, smaller than the 15 m window"):
         from_trials(FromTrialsArgs(study=_study(tmp_path, size="6x6"), out=tmp_path / "d",
                                    progress=False))
+
+
+def test_held_out_groups_share_heights_not_worlds():
+    from testbed.app.worlds import trial_config
+    from testbed.core.config import to_dict
+
+    cfgs = [
+        to_dict(trial_config({"world": w, "seed": s}))
+        for w, s in [("garden", 0), ("dense-garden", 0), ("garden", 1), ("sparse", 0)]
+    ]
+    # garden and dense-garden differ only in their obstacles: one seed, one heights group.
+    assert heights_groups(cfgs) == [0, 0, 1, 2]
 
 
 def test_resample_truth_keeps_obstacles_solid_and_terrain_in_range():
