@@ -156,5 +156,8 @@ class SweepGain:
         parts = [p for p in parts if p.size]
         if not parts:
             return 0.0
-        ids = np.unique(np.concatenate(parts))
-        return float(self._flat[ids].sum() * self.cell_area)
+        # A mask selects the union in ascending index order, as np.unique would, so the sum
+        # is the same to the bit, without the sort.
+        union = np.zeros(self._flat.size, dtype=bool)
+        union[np.concatenate(parts)] = True
+        return float(self._flat[union].sum() * self.cell_area)

@@ -68,11 +68,10 @@ def test_same_seed_same_trial_with_or_without_recording(small_trial, tmp_path):
 
 
 def test_oracle_covers_more_than_npe_in_the_garden(tmp_path):
-    # In the garden world knowing the map pays. Low budgets keep each trial to ~7 s of sim
-    # time (~2 s wall; medium took ~11 s wall each): measured team coverage on seeds 0, 2, 3
-    # npe 22.5 / 22.7 / 24.1 %, oracle 24.7 / 26.8 / 26.3 % (seeds 0-5: the oracle ahead on
-    # every seed, by 1.6-4.1 points). Seed 1 is left out: its npe trial runs ~110 s of sim
-    # time (17 s wall) for the same result.
+    # In the garden world knowing the map pays. Low budgets keep each trial to ~2 s wall.
+    # Measured in session 6 (territories on), team coverage on seeds 0, 2, 3: npe 22.7 /
+    # 22.9 / 25.1 %, oracle 23.8 / 26.7 / 26.2 % (seeds 0-5: the oracle ahead on every seed,
+    # by 1.1-3.9 points).
     from testbed.app.worlds import trial_config
 
     cov = {}
