@@ -172,6 +172,13 @@ class PlannerConfig:
     """Seconds without 0.2 m of progress toward the held goal after which it is abandoned
     (and never chosen again) and the robot replans; > 0."""
 
+    give_up_time: float | None = None
+    """Seconds a robot holding a goal may stay within 0.3 m of one spot before it gives up
+    exploring for the rest of the trial (wedged against an obstacle, or abandoning goal
+    after goal its belief calls reachable); None never gives up, the behaviour of every
+    study up to session 6 (15 of the 324 Table II trials then ran to `max_time` with such a
+    robot); > 0 and <= 10000."""
+
     def __post_init__(self) -> None:
         n = type(self).__name__
 
@@ -225,6 +232,8 @@ class PlannerConfig:
         check("lookahead", 0.0, 10.0, lo_open=True)
         check("replan_improvement", 0.0, 10.0)
         check("stuck_timeout", 0.0, 1e4, lo_open=True)
+        if self.give_up_time is not None:
+            check("give_up_time", 0.0, 1e4, lo_open=True)
 
     @property
     def sensing_radius(self) -> float:

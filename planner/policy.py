@@ -32,6 +32,7 @@ from planner.utility import (
 
 _PROGRESS_WINDOW = 30  # path points searched ahead of the last progress index per tick
 _PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stuck timer
+_GIVE_UP_RADIUS = 0.3  # m a robot must move from its anchor to reset the give-up timer
 
 
 class ExplorationPolicy:
@@ -54,6 +55,9 @@ class ExplorationPolicy:
         self._last_energy: float | None = None
         self._pending_abandon: float | None = None
         self._energy_abandoned = 0.0
+        self._anchor: np.ndarray | None = None  # where the give-up timer started
+        self._still = 0.0  # seconds holding a goal within _GIVE_UP_RADIUS of the anchor
+        self._gave_up = False
 
     @property
     def goal(self) -> Candidate | None:
@@ -91,6 +95,11 @@ class ExplorationPolicy:
         return self._energy_abandoned
 
     @property
+    def gave_up(self) -> bool:
+        """Return True once the robot gave up (`PlannerConfig.give_up_time`); it stays done."""
+        return self._gave_up
+
+    @property
     def done(self) -> bool:
         """Return True once a planning cycle found no reachable, affordable frontier."""
         return self._done
@@ -107,6 +116,9 @@ class ExplorationPolicy:
         Eq. 1 budget (energy units), None for unlimited.
         """
         cfg = self.config
+        if self._gave_up:
+            self._done = True
+            return None
         robot_xy = np.asarray(pose_xy_yaw[:2], dtype=np.float64)
         if self._pending_abandon is not None and energy_left is not None:
             self._energy_abandoned += max(0.0, self._pending_abandon - float(energy_left))
@@ -163,6 +175,11 @@ class ExplorationPolicy:
             self._band_xy = np.zeros((0, 2))
             return 0.0, 0.0
         robot_xy = np.asarray(pose[:2], dtype=np.float64)
+        if self._held_in_place(robot_xy, dt):
+            self._gave_up = self._done = True
+            self._clear_goal()
+            self._band_xy = np.zeros((0, 2))
+            return 0.0, 0.0
         gap = math.hypot(*(robot_xy - self._goal_xy))
         if gap < self._best_gap - _PROGRESS_STEP:
             self._best_gap, self._stalled = gap, 0.0
@@ -188,6 +205,17 @@ class ExplorationPolicy:
             remaining = self._path_xy[-1:]
         self._band_xy = self.band.update(remaining, pose, obstacle_xy)
         return self.band.command(pose, self._band_xy, obstacle_xy)
+
+    def _held_in_place(self, robot_xy: np.ndarray, dt: float) -> bool:
+        """Advance the give-up timer; return True once it passes `give_up_time`."""
+        limit = self.config.give_up_time
+        if limit is None:
+            return False
+        if self._anchor is None or math.hypot(*(robot_xy - self._anchor)) > _GIVE_UP_RADIUS:
+            self._anchor, self._still = robot_xy.copy(), 0.0
+        else:
+            self._still += dt
+        return self._still > limit
 
     def _choose(self, held: Candidate | None, candidates: list[Candidate]) -> Candidate | None:
         """Return the held goal unless a candidate beats it by `replan_improvement`."""

@@ -397,6 +397,7 @@ class Trial:
                 "points_received": int(sim.comms.points_received[i]),
                 "goals_reached": len(self.policies[i].reached_xy) - self.policies[i].abandoned,
                 "goals_abandoned": self.policies[i].abandoned,
+                "gave_up": self.policies[i].gave_up,
             }
             pred = self.last_prediction[i]
             if pred is not None:

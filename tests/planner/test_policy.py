@@ -116,3 +116,30 @@ def test_control_drops_passed_path_points():
     # No band node goes back west of the robot once the path behind it is dropped.
     assert band_mid[:, 0].min() >= 2.2 - 1e-9
     assert band_start[-1, 0] == pytest.approx(path[-1, 0])
+
+
+@pytest.mark.parametrize("give_up", [None, 8.0])
+def test_a_robot_held_in_place_gives_up_only_when_asked(give_up):
+    # A wedged robot: it is commanded but never moves. With stuck_timeout 2 s it abandons
+    # goal after goal; with give_up_time 8 s it stops exploring for good after 8 s.
+    cfg = PlannerConfig(stuck_timeout=2.0, give_up_time=give_up)
+    policy = ExplorationPolicy(cfg)
+    belief = east_unknown_belief()
+    pose = (1.5, 3.0, 0.0)
+    for second in range(12):
+        policy.plan(belief, pose, energy_left=100.0)
+        for _ in range(10):
+            policy.control(pose, np.zeros((0, 2)), dt=0.1)
+        if give_up is not None and second < 7:
+            assert not policy.gave_up
+    if give_up is None:
+        assert not policy.gave_up and not policy.done and policy.abandoned >= 3
+    else:
+        assert policy.gave_up and policy.done and policy.goal is None
+        assert policy.plan(belief, pose, energy_left=100.0) is None
+        assert policy.control(pose, np.zeros((0, 2))) == (0.0, 0.0)
+
+
+def test_give_up_time_must_be_positive():
+    with pytest.raises(ValueError, match="give_up_time"):
+        PlannerConfig(give_up_time=0.0)
