@@ -24,6 +24,8 @@ WEIGHT_PRESETS: dict[str, tuple[float, float, float]] = {
 
 Utility = Literal["paper", "visibility"]
 UTILITIES: tuple[str, ...] = get_args(Utility)
+Territory = Literal["none", "starts"]
+TERRITORIES: tuple[str, ...] = get_args(Territory)
 DEFAULT_SENSOR_RANGE = 1.5  # m, the paper's simulated LiDAR range
 
 JACKAL_MAX_SPEED = 2.0  # m/s, Clearpath Jackal top speed
@@ -83,7 +85,7 @@ class PlannerConfig:
     about its sensing range around where it drove, and explores on near where it was last
     heard; > 0 and <= 20."""
 
-    territory: Literal["none", "starts"] = "starts"
+    territory: Territory = "starts"
     """Split the world among the team before any radio contact (visibility utility).
     ``"starts"`` (default): every robot knows the team's start positions (the deployment
     plan, as a team is set down) and weights the unobserved cells nearer a teammate's start
@@ -209,7 +211,7 @@ class PlannerConfig:
         check("view_step", 0.0, 5.0, lo_open=True)
         check("teammate_weight", 0.0, 1.0)
         check("teammate_radius", 0.0, 20.0, lo_open=True)
-        check_choice(n, "territory", self.territory, ("none", "starts"))
+        check_choice(n, "territory", self.territory, TERRITORIES)
         check("territory_weight", 0.0, 1.0)
         check("rate_offset", 0.0, 100.0)
         check("goal_spacing", 0.0, 20.0, lo_open=True)

@@ -96,13 +96,15 @@ class ExplorationPolicy:
 
     @property
     def gave_up(self) -> bool:
-        """Return True once the robot gave up (`PlannerConfig.give_up_time`); it stays done."""
+        """Return True once the robot gave up (`PlannerConfig.give_up_time`); it stays done
+        and plans nothing more."""
         return self._gave_up
 
     @property
     def done(self) -> bool:
-        """Return True once a planning cycle found no reachable, affordable frontier."""
-        return self._done
+        """Return True once a planning cycle found no reachable, affordable frontier, or the
+        robot gave up (`gave_up`)."""
+        return self._done or self._gave_up
 
     def plan(
         self,
@@ -117,7 +119,6 @@ class ExplorationPolicy:
         """
         cfg = self.config
         if self._gave_up:
-            self._done = True
             return None
         robot_xy = np.asarray(pose_xy_yaw[:2], dtype=np.float64)
         if self._pending_abandon is not None and energy_left is not None:
@@ -176,7 +177,7 @@ class ExplorationPolicy:
             return 0.0, 0.0
         robot_xy = np.asarray(pose[:2], dtype=np.float64)
         if self._held_in_place(robot_xy, dt):
-            self._gave_up = self._done = True
+            self._gave_up = True
             self._clear_goal()
             self._band_xy = np.zeros((0, 2))
             return 0.0, 0.0

@@ -261,14 +261,9 @@ def sweep_gain(belief: Belief, config: PlannerConfig) -> SweepGain:
     return SweepGain(weights, belief.obstacles, radius, belief.resolution**2)
 
 
-def territory_mask(
-    shape: tuple[int, int],
-    resolution: float,
-    origin: tuple[float, float],
-    starts_xy: np.ndarray,
-    own: int,
-) -> np.ndarray:
-    """Return bool ``[H, W]``: cells whose centre is nearer start `own` than any other start.
+def territory_mask(grid: GridMap, starts_xy: np.ndarray, own: int) -> np.ndarray:
+    """Return bool ``[H, W]`` of `grid`: cells whose centre is nearer start `own` than any
+    other start.
 
     `starts_xy` is ``[N, 2]`` world positions in metres (the team's start positions); ties go
     to the lower index, so the N masks of a team partition the grid. With one start the whole
@@ -277,12 +272,8 @@ def territory_mask(
     starts = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
     if not 0 <= own < starts.shape[0]:
         raise ValueError(f"territory_mask: own = {own} is not an index of {starts.shape[0]} starts")
-    rows, cols = int(shape[0]), int(shape[1])
-    x = origin[0] + (np.arange(cols) + 0.5) * resolution
-    y = origin[1] + (np.arange(rows) + 0.5) * resolution
-    d2 = (x[None, None, :] - starts[:, 0, None, None]) ** 2 + (
-        y[None, :, None] - starts[:, 1, None, None]
-    ) ** 2
+    centres = grid.cell_to_world(np.stack(np.indices(grid.shape), axis=-1))
+    d2 = ((centres[None] - starts[:, None, None, :]) ** 2).sum(axis=-1)
     return np.argmin(d2, axis=0) == own
 
 

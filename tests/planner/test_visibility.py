@@ -17,6 +17,7 @@ from planner.utility import (
     territory_mask,
 )
 from planner.visibility import SweepGain, ray_table, viewpoints, visible, visible_reference
+from testbed.core.maps import GridMap
 
 RES = 0.1
 CFG = PlannerConfig(utility="visibility", sensor_range=1.5, robot_radius=0.0)
@@ -181,13 +182,15 @@ def test_bad_utility_names_the_field():
 
 def test_territory_masks_partition_the_grid_by_nearest_start():
     starts = np.array([[0.5, 0.5], [5.5, 0.5], [3.0, 5.5]])
-    masks = [territory_mask((60, 60), RES, (0.0, 0.0), starts, i) for i in range(3)]
+    grid = GridMap(np.zeros((60, 60), np.float32), np.zeros((60, 60), bool), RES)
+    masks = [territory_mask(grid, starts, i) for i in range(3)]
     assert (np.sum(masks, axis=0) == 1).all()  # every cell belongs to exactly one robot
     # Cell (row 5, col 5) is at (0.55, 0.55) m, nearest the first start.
     assert masks[0][5, 5] and masks[1][5, 55] and masks[2][55, 30]
-    assert territory_mask((4, 4), RES, (0.0, 0.0), starts[:1], 0).all()
+    small = GridMap(np.zeros((4, 4), np.float32), np.zeros((4, 4), bool), RES)
+    assert territory_mask(small, starts[:1], 0).all()
     with pytest.raises(ValueError, match="own = 3"):
-        territory_mask((4, 4), RES, (0.0, 0.0), starts, 3)
+        territory_mask(small, starts, 3)
 
 
 def test_teammate_territory_is_weighted_down_only_when_asked():
