@@ -174,12 +174,12 @@ class PlannerConfig:
     """Seconds without 0.2 m of progress toward the held goal after which it is abandoned
     (and never chosen again) and the robot replans; > 0."""
 
-    give_up_time: float | None = None
+    give_up_time: float | None = 30.0
     """Seconds a robot holding a goal may stay within 0.3 m of one spot before it gives up
     exploring for the rest of the trial (wedged against an obstacle, or abandoning goal
     after goal its belief calls reachable); None never gives up, the behaviour of every
     study up to session 6 (15 of the 324 Table II trials then ran to `max_time` with such a
-    robot); > 0 and <= 10000."""
+    robot); > 0 and <= 10000. Default 30 s since session 7."""
 
     def __post_init__(self) -> None:
         n = type(self).__name__

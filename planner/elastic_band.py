@@ -63,23 +63,37 @@ def repulsion(nodes: np.ndarray, obstacle_xy: np.ndarray, influence: float) -> n
     Each row has norm ``(influence - d_nearest) * |sum_j w_j u_j| / sum_j w_j`` with
     ``w_j = influence - d_j`` over points within `influence`; zero with none in range.
     """
-    out = np.zeros_like(nodes, dtype=np.float64)
+    nodes = np.asarray(nodes, dtype=np.float64)
+    out = np.zeros_like(nodes)
     if obstacle_xy.size == 0:
         return out
-    diff = nodes[:, None, :] - obstacle_xy[None, :, :]
-    dist = np.hypot(diff[..., 0], diff[..., 1])
-    weight = np.clip(influence - dist, 0.0, None)
-    weight[dist < 1e-9] = 0.0  # a point exactly on a node has no direction
-    total = weight.sum(axis=1)
-    active = total > 0
-    if not active.any():
+    pts = np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2)
+    # Only (node, point) pairs within `influence` contribute: find them on squared distances
+    # (a little slack, so no pair the exact test keeps is lost), then work on those alone.
+    dx = nodes[:, 0, None] - pts[None, :, 0]
+    dy = nodes[:, 1, None] - pts[None, :, 1]
+    near_i, near_j = np.nonzero(dx * dx + dy * dy < influence * influence * (1.0 + 1e-9))
+    if near_i.size == 0:
         return out
-    unit = diff[active] / np.maximum(dist[active], 1e-9)[..., None]
-    vec = (weight[active][..., None] * unit).sum(axis=1)
-    norm = np.hypot(vec[:, 0], vec[:, 1])
-    nearest = np.where(weight[active] > 0, dist[active], np.inf).min(axis=1)
-    magnitude = (influence - nearest) * norm / total[active]
-    out[active] = vec / np.maximum(norm, 1e-12)[:, None] * magnitude[:, None]
+    px, py = dx[near_i, near_j], dy[near_i, near_j]
+    dist = np.hypot(px, py)
+    weight = influence - dist
+    ok = (weight > 0.0) & (dist >= 1e-9)  # a point exactly on a node has no direction
+    if not ok.any():
+        return out
+    i, dist, weight = near_i[ok], dist[ok], weight[ok]
+    n = nodes.shape[0]
+    total = np.bincount(i, weights=weight, minlength=n)
+    vx = np.bincount(i, weights=weight * px[ok] / dist, minlength=n)
+    vy = np.bincount(i, weights=weight * py[ok] / dist, minlength=n)
+    nearest = np.full(n, np.inf)
+    np.minimum.at(nearest, i, dist)
+    active = total > 0
+    norm = np.hypot(vx[active], vy[active])
+    magnitude = (influence - nearest[active]) * norm / total[active]
+    scale = magnitude / np.maximum(norm, 1e-12)
+    out[active, 0] = vx[active] * scale
+    out[active, 1] = vy[active] * scale
     return out
 
 
