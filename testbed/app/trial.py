@@ -54,8 +54,10 @@ class TrialConfig:
     inpaint, inpaint-ns, db."""
     max_time: float = 600.0
     """Simulated seconds after which the trial stops even if budgets remain."""
-    plan_period: float = 1.0
-    """Seconds between planning cycles (predictor call + frontier choice) per robot."""
+    plan_period: float = 2.0
+    """Seconds between planning cycles (predictor call + frontier choice) per robot. 2 s since
+    session 7 (1 s before): the same coverage within 0.6 points for npe and oracle at 15 and
+    30 m on hilly-garden (n = 6-12), at 60-70 % of the wall time (docs/results.md)."""
     log_period: float = 1.0
     """Seconds between map images and metrics rows in the recording and metrics.jsonl."""
     record: bool = True

@@ -17,6 +17,7 @@ name = "in-loop"
 [base]
 robots = 2
 max_time = {max_time}
+plan_period = 1.0
 size = "{size}"
 record = false
 [grid]
