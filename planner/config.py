@@ -26,6 +26,8 @@ Utility = Literal["paper", "visibility"]
 UTILITIES: tuple[str, ...] = get_args(Utility)
 Territory = Literal["none", "starts"]
 TERRITORIES: tuple[str, ...] = get_args(Territory)
+PredictedObstacles = Literal["block", "occlude"]
+PREDICTED_OBSTACLES: tuple[str, ...] = get_args(PredictedObstacles)
 DEFAULT_SENSOR_RANGE = 1.5  # m, the paper's simulated LiDAR range
 
 JACKAL_MAX_SPEED = 2.0  # m/s, Clearpath Jackal top speed
@@ -97,6 +99,14 @@ class PlannerConfig:
     territory_weight: float = 0.3
     """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``);
     in [0, 1]: 1 ignores territories, 0 never explores a teammate's."""
+
+    predicted_obstacles: PredictedObstacles = "block"
+    """What an obstacle the predictor placed in unobserved space does. ``"block"``
+    (default): it blocks paths (inflated like an observed one), occludes the visibility
+    gain and is worth nothing to see. ``"occlude"``: it still occludes and is worth nothing,
+    but paths may cross it, as NPE's cross all unobserved space, paying the climb onto its
+    believed height (the image reads it as z_max); only observed obstacles block. For
+    predictors whose obstacles are often wrong (docs/results.md)."""
 
     rate_offset: float = 0.3
     """Energy units added to a candidate's path energy in the visibility utility's
@@ -212,6 +222,7 @@ class PlannerConfig:
         check("teammate_weight", 0.0, 1.0)
         check("teammate_radius", 0.0, 20.0, lo_open=True)
         check_choice(n, "territory", self.territory, TERRITORIES)
+        check_choice(n, "predicted_obstacles", self.predicted_obstacles, PREDICTED_OBSTACLES)
         check("territory_weight", 0.0, 1.0)
         check("rate_offset", 0.0, 100.0)
         check("goal_spacing", 0.0, 20.0, lo_open=True)

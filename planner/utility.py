@@ -213,6 +213,8 @@ def cost_field(
     """
     start = (int(start_cell[0]), int(start_cell[1]))
     obstacles = belief.obstacles
+    if config.predicted_obstacles == "occlude":
+        obstacles = obstacles & np.asarray(belief.observed, dtype=bool)
     blocked = inflate_obstacles(obstacles, config.robot_radius / belief.resolution)
     rows, cols = belief.shape
     if 0 <= start[0] < rows and 0 <= start[1] < cols:

@@ -174,3 +174,30 @@ def test_observed_hilltops_stay_traversable_under_a_low_predictor_threshold():
     assert belief.obstacles[2:].all()  # predicted cells follow the predictor's threshold
     assert belief.heights[1, 1] == pytest.approx(0.58 / 0.6 * 0.3, rel=1e-5)
     assert belief.heights[2, 2] == pytest.approx(0.3) and belief.heights[0, 0] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("mode", ["block", "occlude"])
+def test_predicted_walls_block_paths_only_when_asked(mode):
+    # 9 x 9 cells of 1 m, flat; the robot observed columns 0-2. Column 5 is a predicted
+    # (unobserved) wall from row 0 to row 7 and row 8 is open; column 1 has an observed
+    # obstacle at row 4. "block" routes round the predicted wall's end; "occlude" goes
+    # straight through it, paying the climb onto its believed height; the observed
+    # obstacle blocks in both modes.
+    image = np.zeros((9, 9), dtype=np.float32)
+    image[:8, 5] = 1.0
+    image[4, 1] = 1.0
+    observed = np.zeros((9, 9), dtype=bool)
+    observed[:, :3] = True
+    belief = Belief(image, observed, resolution=1.0)
+    cfg = PlannerConfig(robot_radius=0.0, predicted_obstacles=mode)
+    field = cost_field(belief, (2, 0), cfg)
+    straight = field.cost[2, 8]
+    if mode == "block":
+        assert np.isinf(field.cost[2, 5])
+        assert straight > 10.0  # round the wall's end at row 8 and back
+    else:
+        assert np.isfinite(field.cost[2, 5])
+        assert straight == pytest.approx(8.0 + cfg.climb_cost * 0.3, rel=1e-6)
+    assert np.isinf(field.cost[4, 1])
+    with pytest.raises(ValueError, match="predicted_obstacles"):
+        PlannerConfig(predicted_obstacles="ignore")
