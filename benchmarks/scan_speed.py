@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.world_speed import _commands
 from testbed.app.worlds import trial_config
 from testbed.core.runio import write_json_atomic
 from testbed.world.sim import TeamSim
@@ -43,8 +44,8 @@ def _once(world: str, size: float, tile: int, seconds: float, seed: int) -> tupl
     w = sim.world
     scan_s, scans, hits = 0.0, 0, 0
     for k in range(int(seconds * 10)):
-        for i in range(n):
-            w.set_command(i, 0.6, 0.6 * np.sin(0.05 * k + i))
+        for i, (v, om) in enumerate(_commands(n, k)):
+            w.set_command(i, v, om)
         w.step(sim.cfg.substeps)
         t0 = time.perf_counter()
         frames = [w.scan(i) for i in range(n)]
