@@ -113,6 +113,17 @@ class PlannerConfig:
     gain / (energy + rate_offset), so a near goal with a sliver of gain does not win by its
     tiny cost alone; >= 0 and <= 100."""
 
+    potential_weight: float = 0.0
+    """Visibility utility: weight of a goal's *potential*, the value of the unobserved cells
+    within `potential_radius` of it (m^2, as the gain), added to the gain of a goal the robot
+    can afford to reach. It favours goals next to large unseen regions over slivers between
+    seen ground (what the robot will see after the goal, not only on the way). 0 = off (the
+    default); in [0, 10]."""
+
+    potential_radius: float = 3.0
+    """Half-side in metres of the square around a goal whose unobserved value is its
+    potential (`potential_weight`); > 0 and <= 20."""
+
     goal_spacing: float = 1.0
     """Spacing in metres of the goals a frontier cluster offers under the visibility utility
     (one per bucket of this size along the frontier; the paper utility uses one goal per
@@ -225,6 +236,8 @@ class PlannerConfig:
         check_choice(n, "predicted_obstacles", self.predicted_obstacles, PREDICTED_OBSTACLES)
         check("territory_weight", 0.0, 1.0)
         check("rate_offset", 0.0, 100.0)
+        check("potential_weight", 0.0, 10.0)
+        check("potential_radius", 0.0, 20.0, lo_open=True)
         check("goal_spacing", 0.0, 20.0, lo_open=True)
         check_int("deep_rings", 1, 20)
         check("info_radius", 0.0, 10.0, lo_open=True)

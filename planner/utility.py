@@ -260,7 +260,21 @@ def sweep_gain(belief: Belief, config: PlannerConfig) -> SweepGain:
             weights[covered] *= config.teammate_weight
     if belief.territory is not None and config.territory == "starts":
         weights[~np.asarray(belief.territory, dtype=bool)] *= config.territory_weight
-    return SweepGain(weights, belief.obstacles, radius, belief.resolution**2)
+    sweep = SweepGain(weights, belief.obstacles, radius, belief.resolution**2)
+    if config.potential_weight > 0:
+        sweep.potential = potential_map(
+            weights, config.potential_radius / belief.resolution, belief.resolution**2
+        )
+    return sweep
+
+
+def potential_map(weights: np.ndarray, half_side_cells: float, cell_area: float) -> np.ndarray:
+    """Return float ``[H, W]``: the summed `weights` (times `cell_area`, m^2) in the square of
+    half-side `half_side_cells` around each cell, cells beyond the map counting zero."""
+    size = 2 * int(round(half_side_cells)) + 1
+    w = np.asarray(weights, dtype=np.float64)
+    box = ndimage.uniform_filter(w, size=size, mode="constant", cval=0.0)
+    return box * (size * size) * cell_area
 
 
 def territory_mask(grid: GridMap, starts_xy: np.ndarray, own: int) -> np.ndarray:
@@ -317,7 +331,10 @@ def evaluate_goal(
         views = viewpoints(paid, config.view_step / belief.resolution)
         info = sweep.gain(views)
         spend = min(path.cost, budget)
-        utility = info / (spend + config.rate_offset + 1e-9)
+        value = info
+        if sweep.potential is not None and paid.shape[0] == cells.shape[0]:
+            value += config.potential_weight * float(sweep.potential[goal])
+        utility = value / (spend + config.rate_offset + 1e-9)
     else:
         if density is None:
             density = belief.info_density()

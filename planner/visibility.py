@@ -140,6 +140,8 @@ class SweepGain:
         self._positive = self.weights > 0
         self._flat = self.weights.ravel()
         self._cache: dict[int, np.ndarray] = {}
+        self.potential: np.ndarray | None = None
+        """Optional ``[H, W]`` potential of each goal cell (`planner.utility.potential_map`)."""
 
     def seen_from(self, cell: tuple[int, int]) -> np.ndarray:
         """Return flat indices of positive-weight cells visible from `cell` (cached)."""

@@ -24,7 +24,7 @@ from predictor.consistency import sample, sample_steps
 from predictor.device import resolve_device
 from predictor.forward import from_signed, map_forward, mpn_cond, obstacle_logits, reg_forward
 from predictor.models import config_dict
-from predictor.presets import DEFAULT_PRESET, WEIGHTS, Preset, get_preset
+from predictor.presets import DEFAULT_PRESET, WEIGHTS, Preset, get_preset, traj_encoder_of
 from predictor.tiling import predict_tiled, window_starts
 from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, read_sidecar
 
@@ -43,11 +43,11 @@ def weights_path(name: str, preset: str = DEFAULT_PRESET, root: Path = WEIGHTS_D
 def build_network(stem: str, cfg: Any, preset: Preset, token_dim: int = 0) -> torch.nn.Module:
     """Return a fresh network for weights ``stem`` from its architecture config ``cfg``;
     ``token_dim`` is the trajectory encoder's token size (the U-Nets attend to it)."""
-    if stem == "traj_encoder":
+    if stem.startswith("traj_encoder"):
         return cfg.build(1)
     if stem in ("mpn", "mpn_paper"):
         return cfg.denoiser(token_dim)
-    if stem in ("unet_reg", "obstacle_head", "map_net"):
+    if stem in ("unet_reg", "obstacle_head", "map_net", "map_net_traj"):
         return cfg.build(token_dim)
     if stem == "cn":
         return cfg.build()
@@ -91,10 +91,14 @@ def load_network(
 
 
 def load_traj_encoder(
-    preset: str | Preset = DEFAULT_PRESET, root: Path = WEIGHTS_DIR, given: Given | None = None
+    preset: str | Preset = DEFAULT_PRESET,
+    root: Path = WEIGHTS_DIR,
+    given: Given | None = None,
+    stem: str = "traj_encoder",
 ):
-    """Return the CMTP trajectory encoder and its sidecar."""
-    return load_network("traj_encoder", preset, root, 0, given)
+    """Return a CMTP trajectory encoder (``traj_encoder`` or ``traj_encoder_spatial``) and
+    its sidecar."""
+    return load_network(stem, preset, root, 0, given)
 
 
 def window_seed(seed: int, call: int, window: int) -> int:
@@ -341,23 +345,35 @@ class FourCNet(_Learned):
         use_mpn: bool = True,
         device: str = "cpu",
         map_net: bool | str = "auto",
+        map_stem: str = "map_net",
+        blind_encoder: bool = False,
     ) -> None:
         super().__init__(preset, resolution, seed, device)
+        # Ablation at inference: the trajectory encoder is given an empty image, so the map
+        # network's attention sees no trajectory; the trajectory image still reaches the
+        # obstacle decisions (driven cells stay free) and the CN, so only the encoder's
+        # contribution is removed.
+        self.blind_encoder = blind_encoder
         self.name = name if use_cn else f"{name}-nocn"
         stem = "mpn_paper" if name == "4cnet-paper" else "mpn"
         p = self.preset
-        self.traj, _ = load_traj_encoder(p, root, given)
-        token_dim = self.traj.token_dim
         # The map network (map + obstacle logits in one pass) replaces the prior and the
         # obstacle head when the MPN is not used ("auto": when the weights folder has one).
+        # ``map_stem`` map_net_traj is 4cnet-traj's, conditioned on the spatial encoder.
         self.map_net = None
-        has_map = (given is not None and "map_net" in given) or weights_path(
-            "map_net", p.name, root
+        has_map = (given is not None and map_stem in given) or weights_path(
+            map_stem, p.name, root
         ).is_file()
-        if not use_mpn and name != "4cnet-paper" and (
-            map_net is True or (map_net == "auto" and has_map)
-        ):
-            self.map_net, rec = load_network("map_net", p, root, token_dim, given)
+        use_map = (
+            not use_mpn
+            and name != "4cnet-paper"
+            and (map_net is True or (map_net == "auto" and has_map))
+        )
+        enc = traj_encoder_of(map_stem) if use_map else "traj_encoder"
+        self.traj, _ = load_traj_encoder(p, root, given, enc)
+        token_dim = self.traj.token_dim
+        if use_map:
+            self.map_net, rec = load_network(map_stem, p, root, token_dim, given)
             self._init_map_net(rec, use_cn, obstacle_head, root, given)
             return
         self.mpn, rec = load_network(stem, p, root, token_dim, given)
@@ -456,7 +472,7 @@ class FourCNet(_Learned):
         """One pass of the map network: its map, the obstacle decisions of its second output
         (`head_combine`, as the separate head's) and the CN's confidence in its map."""
         b = _tensors(obs, mask, traj, self.device)
-        _, tokens = self._encode(b["traj"])
+        _, tokens = self._encode(torch.zeros_like(b["traj"]) if self.blind_encoder else b["traj"])
         own, logits = map_forward(self.map_net, self.traj, b, tokens)
         img = own
         if self.use_head:

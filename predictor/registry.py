@@ -90,6 +90,16 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "4cnet-paper": _learned("4cnet", name="4cnet-paper"),
     # The MPN's own map (no head, no CN): what D_PM holds and the CN is trained to judge.
     "4cnet-mpn": _learned("4cnet", name="4cnet", use_cn=False, obstacle_head=False),
+    # Session 8: the map network conditioned on the spatial CMTP encoder's tokens through
+    # position-aware cross-attention (weights map_net_traj + traj_encoder_spatial; the CN is
+    # 4cnet's). Selectable beside 4cnet until it wins in the loop (docs/results.md).
+    "4cnet-traj": _learned("4cnet", name="4cnet-traj", use_mpn=False, map_net=True,
+                           map_stem="map_net_traj"),
+    "4cnet-traj-nocn": _learned("4cnet", name="4cnet-traj", use_cn=False, use_mpn=False,
+                                map_net=True, map_stem="map_net_traj"),
+    # Its no-trajectory-encoder ablation at inference: the encoder sees an empty image.
+    "4cnet-traj-noenc": _learned("4cnet", name="4cnet-traj-noenc", use_mpn=False,
+                                 map_net=True, map_stem="map_net_traj", blind_encoder=True),
     # The map network's own map (no obstacle decisions, no CN): the shipped CN's D_PM.
     "4cnet-map": _learned(
         "4cnet", name="4cnet-map", use_cn=False, obstacle_head=False, use_mpn=False, map_net=True

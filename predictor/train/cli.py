@@ -81,6 +81,11 @@ class TrainArgs:
     """mpn ablation: trajectory conditioning (none = no trajectory encoder)."""
     cn_depth: int | None = None
     """cn ablation: conv blocks per side (None: the preset's)."""
+    encoder: Literal["pooled", "spatial"] | None = None
+    """cmtp: which trajectory encoder to train (pooled: traj_encoder, the paper's pooled
+    embedding; spatial: traj_encoder_spatial, a per-location embedding); map: spatial trains
+    4cnet-traj's map_net_traj (position-aware cross-attention to the spatial encoder's
+    tokens, warm-started from map_net). None = pooled."""
     calibrate_only: bool = False
     """reg/mpn/aem/taem/obstacle/map: refit the weights' threshold and metrics on val; no
     training."""
@@ -155,7 +160,7 @@ def check_flags(args: TrainArgs, spec: NetSpec) -> None:
         raise ConfigError(
             f"--calibrate-only applies to {', '.join(able[:-1])} and {able[-1]}, not {spec.net}"
         )
-    for name in ("loss", "channels", "cond", "cn_depth"):  # None = not given
+    for name in ("loss", "channels", "cond", "cn_depth", "encoder"):  # None = not given
         if getattr(args, name) is not None and name not in spec.flags:
             users = [s.net for s in SPECS.values() if name in s.flags]
             raise ConfigError(
@@ -359,7 +364,7 @@ def _run(
     preset = get_preset(args.preset)
     torch.manual_seed(args.seed)
     train_ds, data, val = _datasets(args, spec)
-    job = Job(args, preset, cfg, data, val, run_dir, wdir, device)
+    job = Job(args, preset, cfg, data, val, run_dir, wdir, device, stem)
     if args.calibrate_only:
         if current_dist().main:  # nothing to train: rank 0 recalibrates
             _recalibrate(job, spec, stem)

@@ -72,14 +72,17 @@ def train(
     run_dir: Path,
     resume: bool = False,
     progress: bool = True,
+    encoder=None,
 ):
-    """Train both encoders; return ``(traj_encoder, metrics, trainer)``.
+    """Train both encoders (``encoder``: their architecture config, None = the preset's
+    pooled one); return ``(traj_encoder, metrics, trainer)``.
 
     Under several processes each rank draws from its shard of the samples with other robots,
     and the retrieval metrics are computed on rank 0 alone (empty elsewhere)."""
     torch.manual_seed(cfg.seed)
-    map_enc = preset.encoder.build(1)
-    traj_enc = preset.encoder.build(1)
+    enc = preset.encoder if encoder is None else encoder
+    map_enc = enc.build(1)
+    traj_enc = enc.build(1)
     tr = Trainer("cmtp", {"map": map_enc, "traj": traj_enc}, cfg, run_dir)
     if resume:
         tr.resume()
@@ -104,4 +107,4 @@ def train(
     tr.run(step, lambda: retrieval(map_enc, traj_enc, val_data, 300), progress)
     metrics = retrieval(map_enc, traj_enc, val_data, 1000) if tr.dist.main else {}
     traj_enc.eval()
-    return traj_enc, {**metrics, "encoder": config_dict(preset.encoder)}, tr
+    return traj_enc, {**metrics, "encoder": config_dict(enc)}, tr

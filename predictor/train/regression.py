@@ -213,8 +213,10 @@ def train_map_net(
     init=None,
     resume: bool = False,
     progress: bool = True,
+    stem: str = "map_net",
 ):
-    """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``)
+    """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``;
+    ``stem`` map_net_traj: 4cnet-traj's, warm-started from map_net ``init``)
     with masked MSE on the map plus `MAP_NET_OBSTACLE_WEIGHT` x (BCE + Dice) on the obstacle
     logits, both over the unobserved cells; return ``(net, trainer)``."""
 
@@ -230,5 +232,18 @@ def train_map_net(
 
     return _train_unet(
         "map-net", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress,
-        stem="map_net", warm_start=map_net_init,
+        stem=stem, warm_start=map_net_init if stem == "map_net" else map_net_traj_init,
     )
+
+
+def map_net_traj_init(net, map_net) -> None:
+    """Warm-start 4cnet-traj's map network from 4cnet's ``map_net``: every weight but the
+    cross-attention's, which stays freshly initialised (its output convolution at zero), so
+    the new network starts as map_net's outputs without its attention to the pooled
+    encoder's tokens, and learns to read the spatial ones."""
+    state = map_net.state_dict()
+    own = net.state_dict()
+    for k, v in state.items():
+        if not k.startswith(("attn_down.", "attn_up.")):
+            own[k].copy_(v)
+    net.load_state_dict(own)

@@ -50,14 +50,18 @@ class Job:
     run_dir: Path
     wdir: Path
     device: str = "cpu"
+    stem: str = ""
+    """The weights stem the run writes (it picks the trajectory encoder: `traj_encoder_of`)."""
 
     @cached_property
     def traj(self) -> nn.Module:
-        """Return the frozen CMTP trajectory encoder from the run's weights folder, on the
-        run's device."""
+        """Return the frozen CMTP trajectory encoder the run's network attends to, from the
+        run's weights folder, on the run's device."""
         from predictor.learned import load_traj_encoder
+        from predictor.presets import traj_encoder_of
 
-        return load_traj_encoder(self.preset, self.wdir)[0].to(self.device)
+        enc = traj_encoder_of(self.stem)
+        return load_traj_encoder(self.preset, self.wdir, None, enc)[0].to(self.device)
 
     def load(self, stem: str) -> tuple[nn.Module, dict[str, Any]]:
         """Return ``(network, sidecar)`` of weights ``stem`` from the run's weights folder, the
@@ -121,9 +125,21 @@ def _fit_cmtp(job: Job) -> Trained:
     from predictor.train import cmtp
 
     a = job.args
-    net, metrics, tr = cmtp.train(job.data, job.val, job.preset, job.cfg, job.run_dir, a.resume)
+    stem = _cmtp_stem(a)
+    enc = job.preset.weights_config(stem)
+    net, metrics, tr = cmtp.train(
+        job.data, job.val, job.preset, job.cfg, job.run_dir, a.resume, encoder=enc
+    )
     metrics.pop("encoder", None)
-    return Trained(net, tr, job.preset.weights_config("traj_encoder"), held_out=metrics)
+    return Trained(net, tr, enc, held_out=metrics)
+
+
+def _cmtp_stem(args: TrainArgs) -> str:
+    return "traj_encoder_spatial" if args.encoder == "spatial" else "traj_encoder"
+
+
+def _map_stem(args: TrainArgs) -> str:
+    return "map_net_traj" if args.encoder == "spatial" else "map_net"
 
 
 def _fit_reg(job: Job) -> Trained:
@@ -159,11 +175,28 @@ def _fit_obstacle(job: Job) -> Trained:
 def _fit_map(job: Job) -> Trained:
     from predictor.train.regression import MAP_NET_OBSTACLE_WEIGHT, train_map_net
 
-    init, _ = job.load("unet_reg")
     p, a = job.preset, job.args
-    net, tr = train_map_net(job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume)
-    meta = {"init": "unet_reg", "loss": f"mse + {MAP_NET_OBSTACLE_WEIGHT} (bce+dice)"}
-    return Trained(net, tr, p.weights_config("map_net"), meta)
+    stem = _map_stem(a)
+    start = "map_net" if stem == "map_net_traj" else "unet_reg"
+    if start == "map_net":  # the pooled encoder's tokens are not the spatial one's
+        from predictor.learned import load_network
+
+        init, _ = load_network("map_net", p, job.wdir, _pooled_token_dim(job))
+        init = init.to(job.device)
+    else:
+        init, _ = job.load(start)
+    net, tr = train_map_net(
+        job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume, stem=stem
+    )
+    meta = {"init": start, "loss": f"mse + {MAP_NET_OBSTACLE_WEIGHT} (bce+dice)"}
+    return Trained(net, tr, p.weights_config(stem), meta)
+
+
+def _pooled_token_dim(job: Job) -> int:
+    """Return the token size of the pooled encoder (what map_net's attention was built for)."""
+    from predictor.learned import load_traj_encoder
+
+    return load_traj_encoder(job.preset, job.wdir)[0].token_dim
 
 
 def mpn_config(preset: Preset, args: TrainArgs) -> Any:
@@ -262,7 +295,7 @@ def _map_predictor(
 
     return FourCNet(
         "4cnet", preset.name, None, seed, use_cn=False, root=root, obstacle_head=False,
-        given=given, use_mpn=False, device=device, map_net=True,
+        given=given, use_mpn=False, device=device, map_net=True, map_stem=stem,
     )
 
 
@@ -304,12 +337,13 @@ SPECS: dict[str, NetSpec] = {
         NetSpec(
             "cmtp",
             "the CMTP trajectory encoder (first: every other network uses it)",
-            lambda a: "traj_encoder",
-            {"traj_encoder": ()},
+            _cmtp_stem,
+            {"traj_encoder": (), "traj_encoder_spatial": ()},
             3000,
             64,
             3e-4,
             _fit_cmtp,
+            flags=("encoder",),
         ),
         NetSpec(
             "reg",
@@ -388,12 +422,17 @@ SPECS: dict[str, NetSpec] = {
             "map",
             "4cnet's map network: map and obstacle logits in one pass (warm-started from "
             "unet-reg)",
-            lambda a: "map_net",
-            {"map_net": ("traj_encoder", "unet_reg")},
+            _map_stem,
+            {
+                "map_net": ("traj_encoder", "unet_reg"),
+                # 4cnet-traj: warm-started from map_net, attends to the spatial encoder.
+                "map_net_traj": ("traj_encoder", "traj_encoder_spatial", "map_net"),
+            },
             6000,
             32,
             3e-4,
             _fit_map,
+            flags=("encoder",),
             calibration="map",
             calibrator=_map_predictor,
         ),

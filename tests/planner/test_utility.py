@@ -201,3 +201,38 @@ def test_predicted_walls_block_paths_only_when_asked(mode):
     assert np.isinf(field.cost[4, 1])
     with pytest.raises(ValueError, match="predicted_obstacles"):
         PlannerConfig(predicted_obstacles="ignore")
+
+
+def test_potential_map_sums_the_square_around_each_cell():
+    # Asserts: the potential of a cell is the weight (x cell area) in the square of the
+    # given half-side around it; cells beyond the map count zero.
+    w = np.zeros((7, 7))
+    w[0, 0], w[3, 3], w[6, 6] = 1.0, 2.0, 4.0
+    pot = utility.potential_map(w, 1.0, 0.25)
+    assert pot[3, 3] == pytest.approx(2.0 * 0.25)
+    assert pot[1, 1] == pytest.approx(1.0 * 0.25)  # (0, 0) is within one cell; (3, 3) is not
+    assert pot[2, 2] == pytest.approx(2.0 * 0.25)
+    assert pot[5, 5] == pytest.approx(4.0 * 0.25)
+    assert pot[0, 6] == 0.0
+
+
+def test_potential_weight_prefers_a_goal_beside_large_unseen_ground():
+    # 21 x 41 cells of 0.5 m, flat, no obstacles; the robot at (10, 5) has observed all but
+    # a 1 x 5-cell sliver just east of it (row 10, columns 8-12) and a block of columns
+    # 30-40 far east. Without the potential the sliver, close and cheap, wins on gain per
+    # energy; with potential_weight 1 a goal at the block wins, because much more unseen
+    # ground lies around it.
+    observed = np.ones((21, 41), dtype=bool)
+    observed[10, 8:13] = False
+    observed[:, 30:] = False
+    belief = Belief(np.zeros((21, 41), np.float32), observed, resolution=0.5)
+    frontiers = find_frontiers(belief.observed, belief.obstacles, 1)
+    picks = {}
+    for w in (0.0, 1.0):
+        cfg = PlannerConfig(robot_radius=0.0, potential_weight=w, deep_goals=False)
+        best = evaluate_frontiers(belief, frontiers, (10, 5), cfg)[0]
+        picks[w] = best.goal
+    assert 7 <= picks[0.0][1] <= 13  # the sliver
+    assert picks[1.0][1] >= 29  # the block
+    with pytest.raises(ValueError, match="potential_weight"):
+        PlannerConfig(potential_weight=-1.0)
