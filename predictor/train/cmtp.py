@@ -9,6 +9,7 @@ and are left out.
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +84,10 @@ def train(
     enc = preset.encoder if encoder is None else encoder
     map_enc = enc.build(1)
     traj_enc = enc.build(1)
-    tr = Trainer("cmtp", {"map": map_enc, "traj": traj_enc}, cfg, run_dir)
+    # The pair with the best held-out retrieval so far (early stopping, as the paper's CMTP:
+    # its best validation loss came at epoch 15 of 56); kept in the checkpoint.
+    best = {"best_map": copy.deepcopy(map_enc), "best_traj": copy.deepcopy(traj_enc)}
+    tr = Trainer("cmtp", {"map": map_enc, "traj": traj_enc}, cfg, run_dir, extra_state=best)
     if resume:
         tr.resume()
     pool = tr.shard(np.flatnonzero(train_data.n_robots > 0))
@@ -97,14 +101,67 @@ def train(
 
     def step() -> float:
         idx = tr.rng.choice(pool, size=cfg.batch, replace=False)
-        b = tr.to_device(train_data.sample(idx, tr.rng))
+        b = train_data.sample(idx, tr.rng)
+        truth, traj = dihedral(b["truth"], b["traj"], tr.rng.integers(0, 8, len(idx)))
+        truth, traj = tr.to_device({"truth": truth, "traj": traj}).values()
         with tr.autocast():
-            zm, _ = fwd_map(b["truth"])
-            zt, _ = fwd_traj(b["traj"])
+            zm, _ = fwd_map(truth)
+            zt, _ = fwd_traj(traj)
             loss = clip_loss(zm.float(), zt.float())
         return tr.optimise(loss)
 
-    tr.run(step, lambda: retrieval(map_enc, traj_enc, val_data, 300), progress)
+    def validate() -> dict[str, float]:
+        m = retrieval(map_enc, traj_enc, val_data, 300)
+        if m[SCORE[0]] + m[SCORE[1]] > best_score(tr.history):
+            best["best_map"].load_state_dict(map_enc.state_dict())
+            best["best_traj"].load_state_dict(traj_enc.state_dict())
+        return m
+
+    tr.run(step, validate, progress)
+    if tr.dist.main:
+        final = retrieval(map_enc, traj_enc, val_data, 300)
+        if final[SCORE[0]] + final[SCORE[1]] < best_score(tr.history):
+            map_enc.load_state_dict(best["best_map"].state_dict())
+            traj_enc.load_state_dict(best["best_traj"].state_dict())
     metrics = retrieval(map_enc, traj_enc, val_data, 1000) if tr.dist.main else {}
+    if tr.dist.main:
+        metrics["selected_step"] = selected_step(tr.history, final, tr.step)
     traj_enc.eval()
     return traj_enc, {**metrics, "encoder": config_dict(enc)}, tr
+
+
+SCORE = ("traj_to_map_top5", "map_to_traj_top5")
+"""Held-out retrieval the early stopping maximises: top-5 both ways, summed."""
+
+
+def best_score(history: list[dict]) -> float:
+    """Return the best logged validation score (`SCORE`) of a run's history, or -1."""
+    rows = [h for h in history if f"val_{SCORE[0]}" in h and h[f"val_{SCORE[0]}"] is not None]
+    return max((h[f"val_{SCORE[0]}"] + h[f"val_{SCORE[1]}"] for h in rows), default=-1.0)
+
+
+def selected_step(history: list[dict], final: dict[str, float], last: int) -> int:
+    """Return the step of the encoders kept: the last one unless an earlier validation
+    scored better."""
+    top = best_score(history)
+    if final[SCORE[0]] + final[SCORE[1]] >= top:
+        return last
+    rows = [h for h in history if f"val_{SCORE[0]}" in h and h[f"val_{SCORE[0]}"] is not None]
+    return int(next(h["step"] for h in rows if h[f"val_{SCORE[0]}"] + h[f"val_{SCORE[1]}"] == top))
+
+
+def dihedral(
+    a: torch.Tensor, b: torch.Tensor, k: np.ndarray
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Return ``a`` and ``b`` ``[B, C, S, S]`` with sample i of both turned by the same one of
+    the eight symmetries of the square (``k[i]``: rotations by 90 degrees x k % 4, mirrored
+    when k >= 4). A map and the trajectories driven on it stay a matching pair, so CMTP
+    sees eight times as many pairs."""
+    out_a, out_b = a.clone(), b.clone()
+    for i, ki in enumerate(np.asarray(k)):
+        x, y = a[i], b[i]
+        if ki >= 4:
+            x, y = x.flip(-1), y.flip(-1)
+        out_a[i] = torch.rot90(x, int(ki) % 4, dims=(-2, -1))
+        out_b[i] = torch.rot90(y, int(ki) % 4, dims=(-2, -1))
+    return out_a, out_b

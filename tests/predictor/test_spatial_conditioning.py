@@ -193,3 +193,42 @@ def test_4cnet_traj_map_follows_the_trajectory_and_the_blind_ablation_does_not()
             assert change == 0.0
         else:
             assert change >= 0.01
+
+
+def test_cmtp_dihedral_augmentation_moves_map_and_trajectory_together():
+    # Asserts: each of the eight symmetries turns a map and its trajectory alike (a driven
+    # cell lands on the same map value), k = 0 is the identity, rotations by 90 degrees and
+    # mirrors give the expected arrays, and the inputs are not modified.
+    from predictor.train.cmtp import dihedral
+
+    g = torch.Generator().manual_seed(0)
+    maps = torch.rand(8, 1, 6, 6, generator=g)
+    traj = (torch.rand(8, 1, 6, 6, generator=g) > 0.7).float()
+    before = maps.clone()
+    a, b = dihedral(maps, traj, np.arange(8))
+    assert torch.equal(maps, before)
+    torch.testing.assert_close(a[0], maps[0])
+    torch.testing.assert_close(a[1], torch.rot90(maps[1], 1, dims=(-2, -1)))
+    torch.testing.assert_close(a[5], torch.rot90(maps[5].flip(-1), 1, dims=(-2, -1)))
+    for i in range(8):
+        torch.testing.assert_close((a[i] * b[i]).sum(), (maps[i] * traj[i]).sum())
+
+
+def test_cmtp_early_stopping_picks_the_best_validation():
+    # Asserts: the best score is the largest summed top-5 retrieval of the logged rows (loss
+    # rows are ignored); the selected step is that row's unless the final encoders score at
+    # least as well.
+    from predictor.train.cmtp import best_score, selected_step
+
+    hist = [
+        {"step": 100, "loss": 3.0},
+        {"step": 500, "val_traj_to_map_top5": 0.2, "val_map_to_traj_top5": 0.3},
+        {"step": 1000, "val_traj_to_map_top5": 0.4, "val_map_to_traj_top5": 0.35},
+        {"step": 1500, "val_traj_to_map_top5": 0.3, "val_map_to_traj_top5": 0.3},
+    ]
+    assert best_score(hist) == pytest.approx(0.75)
+    assert best_score([]) == -1.0
+    worse = {"traj_to_map_top5": 0.3, "map_to_traj_top5": 0.3}
+    better = {"traj_to_map_top5": 0.5, "map_to_traj_top5": 0.4}
+    assert selected_step(hist, worse, 1700) == 1000
+    assert selected_step(hist, better, 1700) == 1700
