@@ -43,7 +43,7 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet train map --data data/small --mix data/trials --mix-repeat 3 --minutes 50 --promote
 	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-map --data data/small --out data/small-pm-map
 	$(VENV)/bin/fourcnet train cn --pm-data data/small-pm-map --minutes 12 --promote
-	$(VENV)/bin/fourcnet train cmtp --encoder spatial --minutes 40 --promote
+	$(VENV)/bin/fourcnet train cmtp --encoder spatial --minutes 42 --promote
 	$(VENV)/bin/fourcnet train map --encoder spatial --data data/small --mix data/trials --mix-repeat 3 --minutes 36 --promote
 	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12 --promote
 	$(VENV)/bin/fourcnet train aem --minutes 4 --promote

@@ -232,3 +232,31 @@ def test_cmtp_early_stopping_picks_the_best_validation():
     better = {"traj_to_map_top5": 0.5, "map_to_traj_top5": 0.4}
     assert selected_step(hist, worse, 1700) == 1000
     assert selected_step(hist, better, 1700) == 1700
+
+
+def test_overlap_matcher_retrieves_the_map_a_trajectory_avoids():
+    # Asserts: three maps, each with a wall in a different column, and trajectories that run
+    # down a column clear on their own map but walled on the others: every trajectory
+    # retrieves its own map top-1; a trajectory clear on every map ties and, ties counting
+    # against it, is not top-1 (top-5 of three maps is certain).
+    from predictor.train.data import ArrayData
+    from predictor.train.retrieval_report import overlap_retrieval
+
+    s = 8
+    truth = np.zeros((4, s, s), np.uint8)
+    traj = np.zeros((4, 1, s, s), bool)
+    for i, col in enumerate((1, 3, 5)):
+        truth[i, :, col] = 255
+        for j, other in enumerate((1, 3, 5)):
+            if j != i:
+                traj[j, 0, :, col] = True  # trajectory j drives through i's wall column
+    truth[3] = truth[0]
+    data = ArrayData(truth, np.zeros((4, s, s), bool), traj, np.array([2, 2, 2, 2]),
+                     map_id=np.array([0, 1, 2, 0]))
+    r = overlap_retrieval(data)
+    assert r["maps"] == 3 and r["traj_to_map_top1"] == 1.0 and r["chance_top1"] == 1 / 3
+    traj[:] = False
+    traj[:, 0, :, 7] = True
+    r = overlap_retrieval(ArrayData(truth, np.zeros((4, s, s), bool), traj,
+                                    np.array([2, 2, 2, 2]), map_id=np.array([0, 1, 2, 0])))
+    assert r["traj_to_map_top1"] == 0.0 and r["traj_to_map_top5"] == 1.0
