@@ -260,3 +260,32 @@ def test_shipped_taem_map_follows_the_trajectory(shipped, scene):
     p = learned.AEMPredictor(trajectory=True, given=shipped)
     a, b = (p.predict(scene["obs"], scene["mask"], scene[k]).image for k in "ab")
     assert _max_change(a, b, scene["mask"]) >= CHANGE
+
+
+def _off_trajectories(scene: dict) -> np.ndarray:
+    """Return unobserved cells off both trajectories and their 3 x 3 neighbourhoods."""
+    near = np.zeros((CELLS, CELLS), bool)
+    both = (scene["a"][0] + scene["b"][0]) > 0
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            near |= np.roll(np.roll(both, dy, 0), dx, 1)
+    return ~scene["mask"][0] & ~near
+
+
+def test_shipped_4cnet_traj_map_network_follows_the_trajectory(scene):
+    # Asserts: the shipped 4cnet-traj's own map (map_net_traj on the spatial encoder's tokens,
+    # no obstacle decisions, no CN) differs between the row and the column by >= CHANGE on
+    # unobserved cells off both trajectories (measured: at most 0.050, mean 0.014, 58 % of
+    # those cells move by more than 0.01; the shipped MPN's own conditioning moves its map by
+    # at most 1.4e-4); with the encoder blinded those cells do not move at all, so the change
+    # flows through the trajectory encoder and attention.
+    maps = {}
+    for blind in (False, True):
+        p = learned.FourCNet("4cnet-traj", seed=0, use_cn=False, obstacle_head=False,
+                             use_mpn=False, map_net=True, map_stem="map_net_traj",
+                             blind_encoder=blind)
+        maps[blind] = [p.predict(scene["obs"], scene["mask"], scene[k]).image[0] for k in "ab"]
+    off = _off_trajectories(scene)
+    change = float(np.abs(maps[False][0] - maps[False][1])[off].max())
+    assert change >= CHANGE, change
+    np.testing.assert_array_equal(maps[True][0][off], maps[True][1][off])
