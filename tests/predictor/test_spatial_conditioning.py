@@ -144,7 +144,7 @@ def test_train_encoder_flag_applies_to_cmtp_and_map_only(tmp_path):
     assert SPECS["map"].stem(TrainArgs("map")) == "map_net"
 
 
-def _traj_predictor(blind: bool) -> "object":
+def _traj_predictor(blind: bool) -> object:
     from predictor import learned
 
     torch.manual_seed(0)
@@ -247,7 +247,7 @@ def test_overlap_matcher_retrieves_the_map_a_trajectory_avoids():
     traj = np.zeros((4, 1, s, s), bool)
     for i, col in enumerate((1, 3, 5)):
         truth[i, :, col] = 255
-        for j, other in enumerate((1, 3, 5)):
+        for j in range(3):
             if j != i:
                 traj[j, 0, :, col] = True  # trajectory j drives through i's wall column
     truth[3] = truth[0]
