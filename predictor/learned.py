@@ -183,6 +183,11 @@ class _Learned(ABC):
     whole_map = False
     """Give the model the whole map on its grid as one window (`predict_tiled`'s ``whole``)."""
     CACHE_ROWS = 512
+    blind_encoder = False
+    """Ablation at inference (`_encode`): the trajectory encoder is given an empty image, so
+    no network sees the trajectory through it; the trajectory image still reaches the
+    obstacle decisions (driven cells stay free) and the CN, so only the encoder's
+    contribution is removed."""
 
     def __init__(self, preset: str, resolution: float | None, seed: int, device: str) -> None:
         self.preset = get_preset(preset)
@@ -206,7 +211,10 @@ class _Learned(ABC):
         Per row, cached by the trajectory image's bytes: a robot's received trajectories
         change only when an exchange brings new points, so most planning cycles reuse them.
         The encoder is deterministic (eval mode), so results equal an uncached pass.
+        With `blind_encoder` it encodes an empty image instead.
         """
+        if self.blind_encoder:
+            traj = torch.zeros_like(traj)
         shape = str(tuple(traj.shape[-2:])).encode()
         keys = [
             hashlib.blake2b(np.packbits(t > 0.5).tobytes(), digest_size=20).digest() + shape
@@ -327,7 +335,9 @@ class FourCNet(_Learned):
     the map is their mean; after a call ``last_spread`` holds their per-cell standard
     deviation on the model grid (None for one sample). ``use_cn=False`` is the paper's
     4CNet-C-E: no confidence (the planner then uses uniform uncertainty). ``given`` (stem ->
-    network and record) replaces weights files by networks in memory.
+    network and record) replaces weights files by networks in memory. ``map_stem`` picks the
+    map network (``map_net_traj``: 4cnet-traj's, with the encoder `traj_encoder_of` names);
+    ``blind_encoder`` is the no-trajectory-encoder ablation (`_Learned.blind_encoder`).
     """
 
     def __init__(
@@ -349,10 +359,6 @@ class FourCNet(_Learned):
         blind_encoder: bool = False,
     ) -> None:
         super().__init__(preset, resolution, seed, device)
-        # Ablation at inference: the trajectory encoder is given an empty image, so the map
-        # network's attention sees no trajectory; the trajectory image still reaches the
-        # obstacle decisions (driven cells stay free) and the CN, so only the encoder's
-        # contribution is removed.
         self.blind_encoder = blind_encoder
         self.name = name if use_cn else f"{name}-nocn"
         stem = "mpn_paper" if name == "4cnet-paper" else "mpn"
@@ -472,7 +478,7 @@ class FourCNet(_Learned):
         """One pass of the map network: its map, the obstacle decisions of its second output
         (`head_combine`, as the separate head's) and the CN's confidence in its map."""
         b = _tensors(obs, mask, traj, self.device)
-        _, tokens = self._encode(torch.zeros_like(b["traj"]) if self.blind_encoder else b["traj"])
+        _, tokens = self._encode(b["traj"])
         own, logits = map_forward(self.map_net, self.traj, b, tokens)
         img = own
         if self.use_head:

@@ -40,10 +40,7 @@ def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -
     tie with the true match. Runs on the encoders' device.
     """
     rng = np.random.default_rng(seed)
-    idx = np.flatnonzero(data.n_robots > 0)
-    if data.map_id is not None:
-        _, first = np.unique(data.map_id[idx], return_index=True)
-        idx = idx[np.sort(first)]
+    idx = one_per_map(data, np.flatnonzero(data.n_robots > 0))
     idx = rng.choice(idx, size=min(n, len(idx)), replace=False)
     b = data.sample(idx, rng, csp=data.trajectories.shape[1] - 1)
     dev = next(map_enc.parameters()).device
@@ -63,6 +60,15 @@ def retrieval(map_enc, traj_enc, data: ArrayData, n: int = 500, seed: int = 0) -
         out[f"{name}_top5"] = float((rank < 5).float().mean())
     out["chance_top1"] = 1.0 / len(idx)
     return out
+
+
+def one_per_map(data: ArrayData, idx: np.ndarray) -> np.ndarray:
+    """Return the first of ``idx`` for each map (samples of one map share its ground truth,
+    so a retrieval over duplicates would tie with the true match), in sample order."""
+    if data.map_id is None:
+        return idx
+    _, first = np.unique(data.map_id[idx], return_index=True)
+    return idx[np.sort(first)]
 
 
 def train(
@@ -134,20 +140,24 @@ SCORE = ("traj_to_map_top5", "map_to_traj_top5")
 """Held-out retrieval the early stopping maximises: top-5 both ways, summed."""
 
 
+def _val_scores(history: list[dict]) -> list[tuple[float, int]]:
+    """Return ``(score, step)`` of every logged validation row of a run's history."""
+    a, b = (f"val_{k}" for k in SCORE)
+    return [(h[a] + h[b], h["step"]) for h in history if h.get(a) is not None]
+
+
 def best_score(history: list[dict]) -> float:
     """Return the best logged validation score (`SCORE`) of a run's history, or -1."""
-    rows = [h for h in history if f"val_{SCORE[0]}" in h and h[f"val_{SCORE[0]}"] is not None]
-    return max((h[f"val_{SCORE[0]}"] + h[f"val_{SCORE[1]}"] for h in rows), default=-1.0)
+    return max((score for score, _ in _val_scores(history)), default=-1.0)
 
 
 def selected_step(history: list[dict], final: dict[str, float], last: int) -> int:
     """Return the step of the encoders kept: the last one unless an earlier validation
-    scored better."""
+    scored better (the first such step on ties)."""
     top = best_score(history)
     if final[SCORE[0]] + final[SCORE[1]] >= top:
         return last
-    rows = [h for h in history if f"val_{SCORE[0]}" in h and h[f"val_{SCORE[0]}"] is not None]
-    return int(next(h["step"] for h in rows if h[f"val_{SCORE[0]}"] + h[f"val_{SCORE[1]}"] == top))
+    return int(next(step for score, step in _val_scores(history) if score == top))
 
 
 def dihedral(

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from predictor.train.cmtp import retrieval
+from predictor.train.cmtp import one_per_map, retrieval
 from predictor.train.data import ArrayData
 from testbed.core.runio import write_json_atomic
 
@@ -27,10 +27,7 @@ def overlap_retrieval(data: ArrayData, n: int = 1000, threshold: float = 0.9) ->
     """Return top-1/top-5 trajectory -> map retrieval of the no-learning overlap matcher over
     one sample per map (the first ``n`` samples with other robots, CSP 100 %): map j scores
     ``-(cells of trajectory i on obstacles of j)``; ties count against the true map."""
-    idx = np.flatnonzero(data.n_robots[:n] > 0)
-    if data.map_id is not None:
-        _, first = np.unique(data.map_id[idx], return_index=True)
-        idx = idx[np.sort(first)]
+    idx = one_per_map(data, np.flatnonzero(data.n_robots[:n] > 0))
     obstacles = (data.truth[idx].astype(np.float32) / 255.0) > threshold
     traj = data.trajectories[idx, -1].astype(np.float32)
     score = -np.einsum("ixy,jxy->ij", traj, obstacles.astype(np.float32))

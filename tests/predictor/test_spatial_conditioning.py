@@ -20,14 +20,7 @@ from predictor.models import MapNetConfig, MapNetTrajConfig, SpatialEncoderConfi
 from predictor.nn.unet import CrossAttention, position_encoding
 from predictor.presets import get_preset, traj_encoder_of
 from predictor.train.regression import map_net_traj_init
-
-
-def _he(net: torch.nn.Module, seed: int) -> torch.nn.Module:
-    gen = torch.Generator().manual_seed(seed)
-    for m in net.modules():
-        if isinstance(m, torch.nn.Conv2d | torch.nn.Linear):
-            torch.nn.init.kaiming_normal_(m.weight, nonlinearity="relu", generator=gen)
-    return net.eval()
+from tests.predictor.test_conditioning import _he, _off_trajectories
 
 
 def test_position_encoding_gives_one_code_per_place_at_any_resolution():
@@ -178,11 +171,7 @@ def test_4cnet_traj_map_follows_the_trajectory_and_the_blind_ablation_does_not()
     col = np.zeros((1, 64, 64), np.float32)
     col[0, 4:60, 44] = 1
     # Cells off both trajectories and their 3 x 3 neighbourhoods (driven cells stay free).
-    near = np.zeros((64, 64), bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            near |= np.roll(np.roll((row[0] + col[0]) > 0, dy, 0), dx, 1)
-    off = ~mask[0] & ~near
+    off = _off_trajectories({"a": row, "b": col, "mask": mask})
     for blind in (False, True):
         p = _traj_predictor(blind)
         a = p.predict(obs, mask, row).image[0]
