@@ -58,6 +58,17 @@ class ObstacleConfig:
     attempts: int = 3000
     """Rejected draws in a row after which placement stops (and raises ConfigError if the
     fraction is not reached)."""
+    rooms: float = 0.0
+    """Garden rooms: side in metres of a grid of rooms walled by hedges, laid out before the
+    other kinds (0 = none, else 3 to 20). Each wall between two neighbouring rooms has one
+    doorway (`doorway` wide) at a random place, or with probability `open_walls` is left out;
+    walls stop `border` short of the world edge. The walls count towards `fraction`; the kinds
+    fill the rest. Doorways keep every room reachable, but only a robot that knows where they
+    are drives straight to one: the structure that punishes planning through unknown space."""
+    doorway: tuple[float, float] = (1.0, 1.4)
+    """Range (min, max) in metres of a doorway's clear width (rooms only; >= min_gap)."""
+    open_walls: float = 0.2
+    """Probability in [0, 1] that a wall between two rooms is left out (rooms only)."""
 
     def __post_init__(self) -> None:
         n = type(self).__name__
@@ -67,6 +78,15 @@ class ObstacleConfig:
         check_range(n, "border", self.border, 0.0, 5.0)
         check_range(n, "join", self.join, 0.0, 1.0)
         check_range(n, "attempts", self.attempts, 1, 10**7)
+        if self.rooms != 0.0:
+            check_range(n, "rooms", self.rooms, 3.0, 20.0)
+        check_range(n, "open_walls", self.open_walls, 0.0, 1.0)
+        lo, hi = self.doorway
+        if not (self.min_gap <= lo <= hi <= 5.0):
+            raise ConfigError(
+                f"{n}.doorway = {tuple(self.doorway)!r}; give (min, max) metres with "
+                f"min_gap ({self.min_gap}) <= min <= max <= 5"
+            )
         if not self.kinds:
             raise ConfigError(f"{n}.kinds is empty; choose from {', '.join(KINDS)}")
         for k in self.kinds:
@@ -259,6 +279,61 @@ def _grove(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
         # Edge gaps of 0.05-0.2 m: LiDAR sees through, a Jackal does not fit.
         ang += (r + r_next + rng.uniform(0.05, 0.2)) / radius
         r = r_next
+    return pieces
+
+
+WALL_WIDTH = 0.5  # m, a room wall's hedge (the hedge kind is 0.45-0.7 m wide)
+WALL_JITTER = 0.15  # share of the room side a wall line may move from the regular grid
+
+
+def room_walls(cfg: ObstacleConfig, extent: tuple[float, float], rng: np.random.Generator):
+    """Return the hedge pieces (CCW rectangles, metres) of `cfg.rooms`' grid of garden rooms.
+
+    Wall lines split each axis into rooms about `cfg.rooms` wide (jittered); a wall between
+    two neighbouring rooms runs from one crossing to the next, is left out with probability
+    `cfg.open_walls`, and otherwise has one doorway at a random place along it. Walls stop
+    `cfg.border` short of the world edge, so the edge stays passable as everywhere.
+    """
+    w = WALL_WIDTH / 2
+    lines = []
+    for length in extent:
+        n = max(1, int(round(length / cfg.rooms)))
+        side = length / n
+        cuts = side * np.arange(1, n) + rng.uniform(-1.0, 1.0, n - 1) * WALL_JITTER * side
+        lines.append(np.concatenate([[cfg.border - w], cuts, [length - cfg.border + w]]))
+    xs, ys = lines
+    pieces: list[np.ndarray] = []
+
+    def wall(axis: int, at: float, a: float, b: float) -> None:
+        # One wall along `axis` (0 = runs in x, 1 = runs in y) at the other coordinate `at`,
+        # from a to b, with a doorway unless left out; spans shorter than a door stay closed.
+        if rng.uniform() < cfg.open_walls:
+            return
+        door = rng.uniform(*cfg.doorway)
+        room = b - a - 2 * w - door
+        if room <= 0:
+            return  # too short for a door beside its ends: left out, so no room is shut
+        d0 = a + w + rng.uniform(0.0, room)
+        for lo, hi in ((a, d0), (d0 + door, b)):
+            if hi - lo <= 0.05:
+                continue
+            if axis == 0:
+                rect = [[lo, at - w], [hi, at - w], [hi, at + w], [lo, at + w]]
+            else:
+                rect = [[at - w, lo], [at + w, lo], [at + w, hi], [at - w, hi]]
+            pieces.append(np.array(rect, dtype=float))
+
+    for y in ys[1:-1]:  # walls running in x, between rooms stacked in y
+        for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
+            wall(0, float(y), float(x0 + w), float(x1 - w))
+    for x in xs[1:-1]:
+        for y0, y1 in zip(ys[:-1], ys[1:], strict=True):
+            wall(1, float(x), float(y0 + w), float(y1 - w))
+    # Crossings: a square where walls meet, so joined walls leave no gap at the corner.
+    for x in xs[1:-1]:
+        for y in ys[1:-1]:
+            square = [[x - w, y - w], [x + w, y - w], [x + w, y + w], [x - w, y + w]]
+            pieces.append(np.array(square, dtype=float))
     return pieces
 
 

@@ -13,7 +13,7 @@ import numpy as np
 from scipy import ndimage
 
 from testbed.core.config import ConfigError
-from testbed.world.obstacles import MAKERS, Obstacle, ObstacleConfig, footprint
+from testbed.world.obstacles import MAKERS, Obstacle, ObstacleConfig, footprint, room_walls
 
 FRACTION_TOLERANCE = 0.005  # share of the area (0.5 percentage points) placement may miss by,
 # or one obstacle's area (the mean of those placed) where that is more (small worlds)
@@ -32,8 +32,10 @@ def place_obstacles(
 ) -> list[Obstacle]:
     """Return obstacles whose footprint covers ``cfg.fraction`` of the ``heights`` grid.
 
-    In phases: with ``cfg.shares`` one phase per kind in the listed order, each up to its
-    cumulative share of the target (a phase that stops fitting after ``cfg.attempts`` draws
+    With ``cfg.rooms`` the garden rooms' walls (`testbed.world.obstacles.room_walls`) are
+    laid first. Then in phases: with ``cfg.shares`` one phase per kind in the listed order,
+    each up to its cumulative share of what the walls left of the target (a phase that stops
+    fitting after ``cfg.attempts`` draws
     leaves the rest to later ones); without, one phase drawing kinds uniformly. The last
     phase stops at the target, or within the tolerance below it once SETTLE_TRIES draws in a
     row fail, and refuses draws overshooting by more than the tolerance (until OVERSHOOT_TRIES
@@ -44,12 +46,24 @@ def place_obstacles(
     rows, cols = heights.shape
     n_cells = rows * cols
     target = cfg.fraction * n_cells
-    if cfg.shares:
-        cum = np.cumsum(cfg.shares) / sum(cfg.shares) * target
+    placer = _Placer(cfg, extent, heights, resolution)
+    if cfg.rooms > 0:
+        # The walls are laid first, as one group (they touch at the crossings); the kinds
+        # then keep min_gap from them or, joined, grow onto them.
+        for piece in room_walls(cfg, extent, rng):
+            placer.fix("hedge", [piece])
+        if placer.covered > target:
+            raise ConfigError(
+                f"ObstacleConfig.fraction = {cfg.fraction}: the garden rooms' walls alone "
+                f"cover {placer.covered / n_cells:.3f} of the {extent[0]:g} x {extent[1]:g} m "
+                f"world; raise fraction, raise rooms (now {cfg.rooms} m) or open_walls "
+                f"(now {cfg.open_walls})"
+            )
+    if cfg.shares:  # the kinds share what the walls left of the target
+        cum = placer.covered + np.cumsum(cfg.shares) / sum(cfg.shares) * (target - placer.covered)
         phases = [((k,), float(t)) for k, t in zip(cfg.kinds, cum, strict=True)]
     else:
         phases = [(cfg.kinds, target)]
-    placer = _Placer(cfg, extent, heights, resolution)
     for i, (kinds, goal) in enumerate(phases):
         last = i == len(phases) - 1
         misses = over = 0
@@ -138,6 +152,7 @@ class _Placer:
         self.covered = 0
         self.mean_area = 0.0  # cells per placed obstacle
         self.n_groups = 0
+        self.wall_group = 0  # the room walls' group once laid (0 = none yet)
         if cfg.join > 0:
             self.half = _disc(cfg.min_gap / 2 / res) if cfg.min_gap > 0 else np.ones((1, 1), bool)
             e = self.half.shape[0] // 2
@@ -200,6 +215,27 @@ class _Placer:
             return False
         if self.cfg.join > 0 and not self._keeps_passable(cand):
             return False
+        self._commit(cand)
+        return True
+
+    def fix(self, kind: str, pieces: list[np.ndarray]) -> None:
+        """Place pieces that the layout fixes (room walls) without any check, in one group."""
+        r0, c0, win = footprint(pieces, self.occupied.shape, self.res)
+        cand = _Candidate(kind, pieces, r0, c0, win, self.wall_group)
+        wr, wc = slice(r0, r0 + win.shape[0]), slice(c0, c0 + win.shape[1])
+        cand.new = int((win & ~self.occupied[wr, wc]).sum())
+        if self.cfg.join > 0:
+            sl, grown = _grown(self.occupied.shape, win, r0, c0, self.half)
+            self.blocked[sl] |= grown
+            labels, n = ndimage.label(~self.blocked)
+            self.passable = int(np.bincount(labels.ravel())[1:].max()) if n else 0
+        self._commit(cand)
+        self.wall_group = self.groups[-1]
+
+    def _commit(self, cand: _Candidate) -> None:
+        """Add ``cand`` to the placed obstacles, rasters and groups."""
+        pts = np.vstack(cand.pieces)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
         group = cand.group or self.n_groups + 1
         self.n_groups = max(self.n_groups, group)
         shape = np.array(self.occupied.shape)
@@ -228,7 +264,6 @@ class _Placer:
         ng[grown & (ng == 0)] = group
         ng[grown & (ng > 0) & (ng != group)] = SEVERAL
         self._refresh()
-        return True
 
     def _keeps_passable(self, cand: _Candidate) -> bool:
         """Return whether ``cand`` leaves the passable space in one piece (and commit it)."""

@@ -132,3 +132,43 @@ def test_shares_place_kinds_in_order_and_bad_shares_are_named():
         ObstacleConfig(join=1.5)
     with pytest.raises(ConfigError, match=r"ObstacleConfig.fraction = 0.5.*generated"):
         TerrainConfig(obstacles=ObstacleConfig(fraction=0.5))
+
+
+def _reachable_share(obstacles: np.ndarray, r: int = 3) -> float:
+    """Share of the cells a robot centre may stand on (> r cells clear) in the largest piece."""
+    d = np.arange(-r, r + 1)
+    disc = d[:, None] ** 2 + d[None, :] ** 2 <= r * r
+    free = ~ndimage.binary_dilation(obstacles, structure=disc)
+    free[:r], free[-r:], free[:, :r], free[:, -r:] = False, False, False, False
+    labels, _ = ndimage.label(free, structure=np.ones((3, 3)))
+    return float(np.bincount(labels.ravel())[1:].max() / free.sum())
+
+
+def test_garden_rooms_wall_every_room_with_doorways_and_reach_the_fraction():
+    rooms = ObstacleConfig(fraction=0.1, rooms=5.0, open_walls=0.0, kinds=("bush",), join=0.3)
+    obs, mask = _place(rooms, size=15.0, seed=1)
+    walls = rasterize([o for o in obs if o.kind == "hedge"], mask.shape, 0.1)
+    assert mask.mean() == pytest.approx(0.1, abs=0.005)
+    # Two wall lines each way, 12 walls of 2 spans (a doorway between) and 4 crossings.
+    assert sum(o.kind == "hedge" for o in obs) == 12 * 2 + 4
+    assert 0.06 < walls.mean() < 0.09
+    # Without doorways the nine rooms would be nine pieces: the walls alone leave one.
+    assert _reachable_share(walls) > 0.99
+    assert _reachable_share(mask) > 0.97
+
+
+def test_garden_rooms_bad_values_are_named():
+    with pytest.raises(ConfigError, match=r"ObstacleConfig.rooms"):
+        ObstacleConfig(rooms=1.0)
+    with pytest.raises(ConfigError, match=r"ObstacleConfig.doorway = \(0.5, 1.0\).*min_gap"):
+        ObstacleConfig(doorway=(0.5, 1.0))
+    with pytest.raises(ConfigError, match=r"walls alone cover 0\.\d+.*raise fraction"):
+        _place(ObstacleConfig(fraction=0.03, rooms=3.0, open_walls=0.0), size=12.0)
+
+
+def test_garden_rooms_preset_is_reachable_and_deterministic():
+    cfg = trial_config({"world": "garden-rooms", "terrain": {"size": [15.0, 15.0]}}).terrain
+    a, b = generate_terrain(cfg, 3).grid, generate_terrain(cfg, 3).grid
+    assert a.obstacles.tobytes() == b.obstacles.tobytes()
+    assert a.obstacles.mean() == pytest.approx(0.2, abs=0.01)
+    assert _reachable_share(a.obstacles) > 0.97

@@ -8,7 +8,7 @@ from testbed.core.config import ConfigError
 from testbed.world.starts import LAYOUTS, start_poses
 from testbed.world.terrain import generate_terrain
 
-GARDENS = ("garden", "dense-garden", "hilly-garden")
+GARDENS = ("garden", "dense-garden", "hilly-garden", "garden-rooms")
 
 
 def test_presets_are_listed_and_documented():
@@ -42,7 +42,9 @@ def test_each_preset_builds_and_a_short_trial_runs(tmp_path, world):
     assert f"__{world}-8x8__" in cfg.trial_id
 
 
-@pytest.mark.parametrize(("world", "size"), [("garden", 15.0), ("dense-garden", 30.0)])
+@pytest.mark.parametrize(
+    ("world", "size"), [("garden", 15.0), ("dense-garden", 30.0), ("garden-rooms", 15.0)]
+)
 def test_start_layouts_work_and_share_one_free_component(world, size):
     cfg = trial_config({"world": world, "terrain": {"size": [size, size]}})
     g = generate_terrain(cfg.terrain, 1).grid
