@@ -32,8 +32,15 @@ terrain.obstacles.fraction = 0.05
 """
 
 
-def write_study(tmp_path: Path, grid: str, *, name: str = "tiny", reference: str = "oracle",
-                base: str = BASE + "robots = 2\n", head: str = "") -> Path:
+def write_study(
+    tmp_path: Path,
+    grid: str,
+    *,
+    name: str = "tiny",
+    reference: str = "oracle",
+    base: str = BASE + "robots = 2\n",
+    head: str = "",
+) -> Path:
     path = tmp_path / f"{name}.toml"
     ref = f'reference = "{reference}"\n' if reference else ""
     path.write_text(f'[study]\nname = "{name}"\n{ref}{head}\n{base}\n[grid]\n{grid}\n')
@@ -51,13 +58,17 @@ def summaries(folder: Path) -> dict[str, bytes]:
 
 def test_expansion_only_and_folder_names(tmp_path, monkeypatch):
     base = BASE.replace("terrain.size = [6.0, 6.0]\n", "")
-    path = write_study(tmp_path, base=base, grid="""
+    path = write_study(
+        tmp_path,
+        base=base,
+        grid="""
 predictor = ["npe", "oracle"]
 size = ["6x6", [8, 8]]
 "sim.comms.csp" = [0.5, 1.0]
 robots = [2, 3]
 seed = [0, 1, 2]
-""")
+""",
+    )
     study = load_study(path)
     specs = expand(study, tmp_path / "out")
     assert len(specs) == 2 * 2 * 2 * 2 * 3
@@ -86,18 +97,30 @@ seed = [0, 1, 2]
 @pytest.mark.parametrize(
     ("head", "grid", "base", "match"),
     [
-        ("", 'seed = [0]\n[grids]\nx = 1', None, r"unknown table \[grids\]"),
+        ("", "seed = [0]\n[grids]\nx = 1", None, r"unknown table \[grids\]"),
         ("refrence = 'npe'\n", "seed = [0]", None, r"unknown key \[study\] refrence"),
         ("", '"sim.comms.cps" = [0.5]', None, r"\[grid\] sim.comms.cps = 0.5: unknown config key"),
-        ("", 'budget = ["low", "huge"]', BASE.replace('budget = "low"\n', ""),
-         r"\[grid\] budget = huge: TrialConfig.budget"),
+        (
+            "",
+            'budget = ["low", "huge"]',
+            BASE.replace('budget = "low"\n', ""),
+            r"\[grid\] budget = huge: TrialConfig.budget",
+        ),
         ("", "seed = 0", None, "non-empty list"),
         ("", "seed = [0, 0]", None, "value 0 is listed twice"),
         ("", "robots = [2, 3]", None, r"\[grid\] robots: also set in \[base\]"),
-        ('reference = "4cnet"\n', 'predictor = ["npe"]', None,
-         r"reference = '4cnet' is not one of the methods \(npe\)"),
-        ("", "seed = [0]", BASE.replace("max_time = 5.0", "max_time = -1.0"),
-         r"\[base\]: .*max_time"),
+        (
+            'reference = "4cnet"\n',
+            'predictor = ["npe"]',
+            None,
+            r"reference = '4cnet' is not one of the methods \(npe\)",
+        ),
+        (
+            "",
+            "seed = [0]",
+            BASE.replace("max_time = 5.0", "max_time = -1.0"),
+            r"\[base\]: .*max_time",
+        ),
         ("", 'size = ["6x"]', BASE.replace("terrain.size = [6.0, 6.0]\n", ""), "'WxH'"),
     ],
 )
@@ -137,7 +160,15 @@ def test_study_runs_resumes_and_writes_the_report(tmp_path):
 
     rows = read_csv(folder / "results.csv")
     assert list(rows[0])[:8] == [
-        "predictor", "world", "size", "budget", "layout", "seed", "status", "team_coverage"]
+        "predictor",
+        "world",
+        "size",
+        "budget",
+        "layout",
+        "seed",
+        "status",
+        "team_coverage",
+    ]
     assert {"sweep_limit", "wall_s", "error", "trial"} <= set(rows[0])
     assert len(rows) == 15 and {r["status"] for r in rows} == {"ok"}
     assert {r["size"] for r in rows} == {"6x6"}
@@ -224,8 +255,18 @@ def test_killed_study_keeps_finished_trials_and_resumes(tmp_path):
     path = write_study(tmp_path, 'predictor = ["npe", "oracle"]\nseed = [0, 1, 2, 3]')
     out = tmp_path / "out"
     folder = out / "tiny"
-    cmd = [sys.executable, "-m", "testbed.app.cli", "study", str(path), "--out", str(out),
-           "--workers", "2", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "testbed.app.cli",
+        "study",
+        str(path),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 90
@@ -307,3 +348,21 @@ def test_study_command_exits_1_naming_a_failed_trial(tmp_path, monkeypatch, caps
     assert code == 1
     assert "1 trial(s) failed" in err and "npe__" in err and "BADQACC" in err
 
+
+_RUNS = Path(__file__).resolve().parents[2] / "runs"
+_STUDY_FILES = [
+    p
+    for p in sorted(_RUNS.glob("*.toml")) + sorted((_RUNS / "studies").glob("*.toml"))
+    if "[study]" in p.read_text()
+]
+
+
+@pytest.mark.parametrize("path", _STUDY_FILES, ids=lambda p: p.name)
+def test_every_shipped_study_file_expands(path, tmp_path):
+    # The study files the docs cite must parse and build every trial config of their grid.
+    study = load_study(path)
+    specs = expand(study, tmp_path)
+    n = 1
+    for _, values in study.axes:
+        n *= len(values)
+    assert len(specs) == n > 0
