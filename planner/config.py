@@ -40,7 +40,8 @@ class PlannerConfig:
 
     robot_radius: float = 0.3
     """Obstacle inflation radius in metres: the Jackal's half-width (0.215 m) plus margin for
-    its corners (half-diagonal 0.335 m) while turning; 0 to 2."""
+    its corners (half-diagonal 0.335 m) while turning; 0 to 2. The world's edge is inflated by
+    it too (cells whose centre is nearer to the edge are not entered)."""
 
     distance_cost: float = 1.0
     """Energy per metre travelled, Eq. 1 ``w`` (energy units / m); > 0."""

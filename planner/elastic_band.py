@@ -25,6 +25,7 @@ from planner.config import PlannerConfig
 _HALF_WIDTH = 0.25  # m, half-width of the lane the body sweeps
 _FRONT_EXTENT = 0.30  # m, centre to front bumper
 _BACKOFF_SPEED = 0.15  # m/s, reversing speed when blocked ahead
+_STALL_CLEARANCE = 0.03  # m, free distance ahead at or below which the lane counts as blocked
 _ESCAPE_YAW_RATE = 0.8  # rad/s, turn rate away from the blocking side
 
 
@@ -217,6 +218,9 @@ class ElasticBand:
             return 1.0, 0.0
         k = int(np.argmin(np.where(lane, forward, np.inf)))
         clearance = float(forward[k]) - _FRONT_EXTENT
-        if clearance <= 0.0:
+        # Speed falls with the clearance, so without a floor a robot nosing towards a point
+        # at the lane's edge creeps ever slower and never arrives (seen: 4 mm/s for 30 s,
+        # then gave up); within a few centimetres it is blocked and backs off instead.
+        if clearance <= _STALL_CLEARANCE:
             return 0.0, float(lateral[k])
         return min(1.0, clearance / cfg.slowdown_distance), float(lateral[k])

@@ -217,6 +217,12 @@ def cost_field(
         obstacles = obstacles & np.asarray(belief.observed, dtype=bool)
     blocked = inflate_obstacles(obstacles, config.robot_radius / belief.resolution)
     rows, cols = belief.shape
+    # The world's edge is fenced (and the map ends there): cells whose centre lies within
+    # robot_radius of it block like an inflated obstacle, so a path never squeezes between
+    # an obstacle and the edge where the body does not fit.
+    m = max(0, math.ceil(config.robot_radius / belief.resolution - 0.5 - 1e-9))
+    if m:
+        blocked[:m], blocked[-m:], blocked[:, :m], blocked[:, -m:] = True, True, True, True
     if 0 <= start[0] < rows and 0 <= start[1] < cols:
         # A robot inside the inflation margin (pushed there by the local band, or a wall seen
         # late) must still be able to leave it: around the start only true obstacles block.

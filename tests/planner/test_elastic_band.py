@@ -131,3 +131,14 @@ def test_wrap_angle():
     assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert wrap_angle(-3 * math.pi / 2) == pytest.approx(math.pi / 2)
     assert wrap_angle(0.3) == pytest.approx(0.3)
+
+
+def test_a_point_nearly_touching_the_bumper_blocks_instead_of_creeping():
+    # Speed falls with clearance; a robot 2 cm short of a lane point used to creep at
+    # millimetres per second until it gave up. Within 3 cm it backs off.
+    cfg = PlannerConfig()
+    band = np.stack([np.linspace(0, 3, 16), np.zeros(16)], axis=1)
+    v, omega = ElasticBand(cfg).command((0.0, 0.0, 0.0), band, np.array([[0.32, -0.24]]))
+    assert v == pytest.approx(-0.15) and omega > 0
+    v, _ = ElasticBand(cfg).command((0.0, 0.0, 0.0), band, np.array([[0.35, -0.24]]))
+    assert v == pytest.approx(cfg.max_speed * 0.05 / cfg.slowdown_distance)

@@ -236,3 +236,19 @@ def test_potential_weight_prefers_a_goal_beside_large_unseen_ground():
     assert picks[1.0][1] >= 29  # the block
     with pytest.raises(ValueError, match="potential_weight"):
         PlannerConfig(potential_weight=-1.0)
+
+
+def test_the_world_edge_is_inflated_like_an_obstacle():
+    # 3 x 3 m open world at 0.1 m; robot_radius 0.3 m: cell centres 0.05-0.25 m from the
+    # edge are blocked, 0.35 m is free. A bush 0.45 m from the south edge closes the gap
+    # between them, which the body (0.43 m wide) could not pass.
+    image = np.zeros((30, 30), dtype=np.float32)
+    observed = np.ones((30, 30), dtype=bool)
+    cfg = PlannerConfig(robot_radius=0.3)
+    field = cost_field(Belief(image, observed, resolution=0.1), (15, 15), cfg)
+    assert np.isinf(field.cost[:3]).all() and np.isinf(field.cost[:, -3:]).all()
+    assert np.isfinite(field.cost[3, 3:-3]).all()
+    image[4:12, 14:16] = 1.0  # rows 4-11: its south face 0.4 m from the edge
+    field = cost_field(Belief(image, observed, resolution=0.1), (3, 5), cfg)
+    straight = 2.0  # row 3 from column 5 to 25, were the edge corridor open
+    assert field.cost[3, 25] > straight + 1.0  # round the bush's north end instead
