@@ -22,7 +22,13 @@ import numpy as np
 from planner.config import PlannerConfig
 
 # Jackal body (508 x 430 mm) seen from its centre, plus a few centimetres of margin.
-_HALF_WIDTH = 0.25  # m, half-width of the lane the body sweeps
+# m, half-width of the lane the body sweeps. The wheel spheres (r 0.098 m at y = 0.188 m)
+# reach 0.286 m, so a point beside a front wheel is outside it: seen once, the robot drove on
+# at full speed, the wheel climbed the obstacle's flank and it rolled over (the trial now
+# detects that: SimConfig.tip_angle). 0.30 instead made a robot sliding along a hedge back
+# off forever, since a point beside the body counts as ahead of the bumper; the fix needs a
+# footprint model of the body, not a wider lane.
+_HALF_WIDTH = 0.25
 _FRONT_EXTENT = 0.30  # m, centre to front bumper
 _BACKOFF_SPEED = 0.15  # m/s, reversing speed when blocked ahead
 _STALL_CLEARANCE = 0.03  # m, free distance ahead at or below which the lane counts as blocked

@@ -92,6 +92,8 @@ def main(argv: list[str], prog: str = "fourcnet run") -> int:
             f"  {r['name']}: coverage {r['coverage']:.1f}%, energy {r['energy_used']:.1f}/"
             f"{r['energy_budget']:.1f}, distance {r['distance']:.1f} m, "
             f"exchanges {r['exchanges']}"
+            + (f", TIPPED OVER at {r['tipped_at']:.1f} s" if r.get("tipped_over") else "")
+            + (", gave up (held in place)" if r.get("gave_up") else "")
         )
     print(f"summary:   {trial.run_dir / 'summary.json'}")
     if cfg.record:

@@ -46,7 +46,10 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
 def result_columns(run: StudyRun) -> list[str]:
     """Return results.csv's columns: the fixed axes, the other grid axes, the results."""
     extra = [a for a, _ in run.study.axes if a not in COLUMNS]
-    return [*COLUMNS, *extra, "status", *RESULTS, "sim_time", "wall_s", "trial", "error"]
+    return [
+        *COLUMNS, *extra, "status", *RESULTS, "robots_tipped", "robots_gave_up", "sim_time",
+        "wall_s", "trial", "error",
+    ]
 
 
 def results_csv(run: StudyRun) -> str:
@@ -205,6 +208,18 @@ def table_markdown(run: StudyRun, notes: Sequence[str] = ()) -> str:
             best = metric != "sweep_limit"  # the limit is the cell's, not the method's
             lines += [f"## {titles[metric]}", "", *_wide_table(run, metric, bold=best), ""]
     lines += _stats_lines(run)
+    tipped = [r for r in run.rows if r.get("robots_tipped")]
+    if tipped:
+        n = sum(int(r["robots_tipped"]) for r in tipped)
+        lines += [
+            "## Robots that tipped over",
+            "",
+            f"{n} robot(s) in {len(tipped)} trial(s) rolled over (tilt past "
+            "`sim.tip_angle`) and stopped there; their trials count as they ended:",
+            "",
+            *(f"- `{r['trial']}`: {r['robots_tipped']}" for r in tipped[:50]),
+            "",
+        ]
     if failed:
         lines += ["## Failed trials", ""]
         lines += [f"- `{r['trial']}`: {r['error'] or 'failed'}" for r in failed[:50]]

@@ -276,6 +276,7 @@ class Trial:
         max_ticks = int(round(cfg.max_time / dt))
         bar = _progress(progress)
         wall0 = time.perf_counter()
+        reported = np.zeros(sim.n, dtype=bool)  # tipped-over robots already logged
         try:
             tick = 0
             while tick < max_ticks:
@@ -291,6 +292,10 @@ class Trial:
                     )
                 sim.tick(cmds)
                 tick += 1
+                for i in np.flatnonzero(sim.tipped & ~reported):
+                    reported[i] = True
+                    if rec is not None:
+                        rec.log_event(f"robot{i} tipped over at t={sim.tipped_at[i]:.1f} s", "WARN")
                 if rec is not None or tick % log_every == 0:
                     t0 = time.perf_counter()
                     self._log(tick, rec, log, full=tick % log_every == 0)
@@ -400,6 +405,8 @@ class Trial:
                 "goals_reached": len(self.policies[i].reached_xy) - self.policies[i].abandoned,
                 "goals_abandoned": self.policies[i].abandoned,
                 "gave_up": self.policies[i].gave_up,
+                "tipped_over": bool(sim.tipped[i]),
+                "tipped_at": float(sim.tipped_at[i]) if sim.tipped[i] else None,
             }
             pred = self.last_prediction[i]
             if pred is not None:

@@ -279,6 +279,13 @@ class World:
         x, y, z = self.data.xpos[b]
         return np.array([x, y, z, quat_yaw(self.data.xquat[b])])
 
+    def tilt(self, i: int) -> float:
+        """Return robot ``i``'s tilt in radians: the angle between its body's up axis and the
+        world's (0 upright, pi upside down)."""
+        _, x, y, _ = self.data.xquat[self._base[i]]
+        up_z = 1.0 - 2.0 * (x * x + y * y)
+        return float(np.arccos(np.clip(up_z, -1.0, 1.0)))
+
     def set_command(self, i: int, v: float, omega: float) -> None:
         """Command robot ``i`` with forward speed ``v`` m/s and yaw rate ``omega`` rad/s."""
         self.data.ctrl[self._act[i]] = self.robots[i].wheel_targets(v, omega)

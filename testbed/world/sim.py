@@ -37,6 +37,11 @@ class SimConfig:
     to tick k+1 (``mj_step`` and OpenCV release the GIL). Reading ``TeamSim.maps`` waits for
     it, and the next scans are cast only after it, so every result, random draws included,
     equals the sequential order; False does everything on the calling thread."""
+    tip_angle: float = 1.2
+    """Tilt in radians (body up axis against the world's) beyond which a robot counts as
+    tipped over: it is stopped for the rest of the trial, its map frozen, and its summary
+    row says ``tipped_over``. 1.2 rad (69 degrees) is far past any slope a Jackal drives; a
+    wheel that climbs an obstacle's flank rolls it over. In [0.3, 3.2] (above pi: never)."""
     world: WorldConfig = WorldConfig()
     """The MuJoCo world."""
     mapping: MappingConfig = MappingConfig()
@@ -49,6 +54,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         check_range(type(self).__name__, "control_rate", self.control_rate, 0.1, 100.0)
         check_range(type(self).__name__, "sensing_threads", self.sensing_threads, 0, 64)
+        check_range(type(self).__name__, "tip_angle", self.tip_angle, 0.3, 3.2)
 
     @property
     def lidar_range(self) -> float:
@@ -112,6 +118,8 @@ class TeamSim:
         self.comms = Comms(cfg.comms, terrain.grid, n, comms_rngs)
         self.commands = np.zeros((n, 2))
         self.contacts = np.zeros((n, 2), dtype=np.int64)  # ticks in contact: obstacle, robot
+        # Simulated time at which each robot tipped over (NaN while upright); see tip_angle.
+        self.tipped_at = np.full(n, np.nan)
         # Where the energy goes: the last tick's Eq. 1 energy and distance per robot, and the
         # energy spent while the scan revealed less than a fresh swath (see _integrate).
         self._step_energy = np.zeros(n)
@@ -155,6 +163,8 @@ class TeamSim:
         """
         swath = 2.0 * self.cfg.lidar_range / self.terrain.grid.resolution**2
         for i in range(self.n):
+            if self.tipped[i]:
+                continue  # its LiDAR no longer scans the plane it maps
             new = self._maps[i].integrate(self.scans[i], self.sense_rngs[i])
             expected = swath * self._step_distance[i]
             if self._step_energy[i] > 0 and expected > 0:
@@ -170,6 +180,11 @@ class TeamSim:
     def time(self) -> float:
         """Return simulation time in seconds."""
         return self.world.time
+
+    @property
+    def tipped(self) -> np.ndarray:
+        """Return a bool per robot: True once it has tipped over (see SimConfig.tip_angle)."""
+        return np.isfinite(self.tipped_at)
 
     def active(self) -> np.ndarray:
         """Return a bool per robot: True while its energy budget is not spent."""
@@ -200,6 +215,10 @@ class TeamSim:
         self.timers.add("physics", t1 - t0)
         poses = self.poses()
         self._sync()  # last tick's map update ran beside this tick's physics
+        for i in np.flatnonzero(~self.tipped):
+            if self.world.tilt(i) > self.cfg.tip_angle:
+                self.tipped_at[i] = self.time
+                self.energy[i].retire()
         for i in range(self.n):
             before = self.energy[i].distance
             self._step_energy[i] = self.energy[i].update(poses[i, :3])

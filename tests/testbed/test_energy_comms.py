@@ -110,3 +110,28 @@ def test_parallel_and_overlapped_sensing_give_the_same_maps_as_sequential():
         for a, b in zip(out[0][1] + out[0][2], other[1] + other[2], strict=True):
             np.testing.assert_array_equal(a, b)
     assert out[0][2][0].sum() > 100  # the maps did grow
+
+
+def test_a_robot_that_rolls_over_is_stopped_and_its_map_frozen():
+    # Seen in a 30 m trial: a front wheel climbed a bush and the robot rolled onto its back,
+    # then drove on upside down, mapping from a LiDAR under the ground, until it gave up.
+    t = hand_terrain()
+    sim = TeamSim(t, [(3.0, 5.0, 0.0), (7.0, 5.0, 0.0)], SimConfig(), [20.0, 20.0], seed=0)
+    for _ in range(3):
+        sim.tick(np.array([[0.5, 0.0], [0.5, 0.0]]))
+    assert sim.world.tilt(0) < 0.1 and not sim.tipped.any()
+    root = sim.world._root[0]
+    x, y, z = root.qpos[:3]
+    root.qpos = np.array([x, y, z + 0.2, 0.0, 1.0, 0.0, 0.0])  # on its back (pi about x)
+    sim.tick(np.array([[0.5, 0.0], [0.5, 0.0]]))
+    assert sim.world.tilt(0) > 3.0
+    assert sim.tipped.tolist() == [True, False]
+    assert sim.tipped_at[0] == pytest.approx(sim.time)
+    assert sim.energy[0].exhausted and not sim.energy[1].exhausted
+    seen = sim.maps[0].observed.copy()
+    for _ in range(5):
+        sim.tick(np.array([[0.5, 0.0], [0.5, 0.0]]))
+    np.testing.assert_array_equal(sim.maps[0].observed, seen)  # no more scans integrated
+    assert not sim.active()[0]
+    with pytest.raises(ConfigError, match="tip_angle"):
+        SimConfig(tip_angle=0.1)

@@ -366,3 +366,28 @@ def test_every_shipped_study_file_expands(path, tmp_path):
     for _, values in study.axes:
         n *= len(values)
     assert len(specs) == n > 0
+
+
+def test_robots_lost_to_a_roll_over_or_giving_up_are_counted(tmp_path, monkeypatch):
+    from testbed.app import trial as trial_mod
+
+    real_summary = trial_mod.Trial.summary
+
+    def one_tipped(self, wall):
+        s = real_summary(self, wall)
+        if self.cfg.predictor == "oracle" and self.cfg.seed == 1:
+            s["robots"][0]["tipped_over"], s["robots"][0]["tipped_at"] = True, 1.5
+            s["robots"][1]["gave_up"] = True
+        return s
+
+    monkeypatch.setattr(trial_mod.Trial, "summary", one_tipped)
+    run_study(load_study(write_study(tmp_path, 'predictor = ["npe", "oracle"]\nseed = [0, 1]')),
+              tmp_path / "out")
+    folder = tmp_path / "out" / "tiny"
+    rows = {r["trial"]: r for r in read_csv(folder / "results.csv")}
+    lost = {t: (r["robots_tipped"], r["robots_gave_up"]) for t, r in rows.items()}
+    bad = next(t for t in rows if t.startswith("oracle__") and t.endswith("__s1"))
+    assert lost.pop(bad) == ("1", "1")
+    assert set(lost.values()) == {("0", "0")}
+    table = (folder / "table.md").read_text()
+    assert "## Robots that tipped over" in table and f"`{bad}`: 1" in table

@@ -153,3 +153,26 @@ def test_cli_runs_a_trial_with_flags_and_reports_config_errors(tmp_path, capsys)
     toml.write_text('robots = 2\nbudgett = "low"\n')
     assert main(["run", "--config", str(toml), "--out", str(tmp_path)]) == 2
     assert "unknown config key budgett" in capsys.readouterr().err
+
+
+def test_a_robot_that_tips_over_is_reported_and_the_trial_goes_on(tmp_path, capsys):
+    cfg = TrialConfig(
+        robots=2, terrain=TerrainConfig(size=(8.0, 8.0)), seed=1, record=True, budget="high"
+    )
+    calls = []
+
+    def flip_robot0(trial, active, *_):
+        calls.append(trial.sim.time)
+        if len(calls) == 2:  # at the second planning cycle, roll robot0 onto its back
+            root = trial.sim.world._root[0]
+            x, y, z = root.qpos[:3]
+            root.qpos = np.array([x, y, z + 0.2, 0.0, 1.0, 0.0, 0.0])
+
+    s = Trial(cfg, out_root=tmp_path, on_plan=flip_robot0).run()
+    r0, r1 = s["robots"]
+    assert r0["tipped_over"] and r0["tipped_at"] == pytest.approx(calls[1], abs=0.15)
+    assert r0["energy_used"] < 0.5 * r0["energy_budget"]  # it stopped where it fell
+    assert not r1["tipped_over"] and r1["tipped_at"] is None
+    assert r1["energy_used"] > 0.9 * r1["energy_budget"]  # its teammate explored on
+    rrd = Trial(cfg, out_root=tmp_path).run_dir / "recording.rrd"
+    assert "events" in " ".join(read_entity_paths(rrd))
