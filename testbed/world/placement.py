@@ -225,10 +225,7 @@ class _Placer:
         wr, wc = slice(r0, r0 + win.shape[0]), slice(c0, c0 + win.shape[1])
         cand.new = int((win & ~self.occupied[wr, wc]).sum())
         if self.cfg.join > 0:
-            sl, grown = _grown(self.occupied.shape, win, r0, c0, self.half)
-            self.blocked[sl] |= grown
-            labels, n = ndimage.label(~self.blocked)
-            self.passable = int(np.bincount(labels.ravel())[1:].max()) if n else 0
+            self.blocked, self.passable, _ = self._blocked_with(cand)
         self._commit(cand)
         self.wall_group = self.groups[-1]
 
@@ -265,14 +262,20 @@ class _Placer:
         ng[grown & (ng > 0) & (ng != group)] = SEVERAL
         self._refresh()
 
-    def _keeps_passable(self, cand: _Candidate) -> bool:
-        """Return whether ``cand`` leaves the passable space in one piece (and commit it)."""
+    def _blocked_with(self, cand: _Candidate) -> tuple[np.ndarray, int, int]:
+        """Return the blocked raster with ``cand`` grown by half the gap, its largest passable
+        area (cells) and the cells ``cand`` newly blocks; ``self`` is left as it was."""
         sl, grown = _grown(self.occupied.shape, cand.win, cand.r0, cand.c0, self.half)
         blocked = self.blocked.copy()
         blocked[sl] |= grown
         newly = int((grown & ~self.blocked[sl]).sum())
         labels, n = ndimage.label(~blocked)
         largest = int(np.bincount(labels.ravel())[1:].max()) if n else 0
+        return blocked, largest, newly
+
+    def _keeps_passable(self, cand: _Candidate) -> bool:
+        """Return whether ``cand`` leaves the passable space in one piece (and commit it)."""
+        blocked, largest, newly = self._blocked_with(cand)
         # Everything passable before is still reachable, but for the cells the draw covers.
         if largest < self.passable - newly - POCKET_SLACK / self.res**2:
             return False
