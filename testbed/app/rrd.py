@@ -66,6 +66,19 @@ def read_scalar_timeseries(
     return t_all[order], (v_all[:, 0] if v_all.shape[1] == 1 else v_all)
 
 
+def read_text_log(path: Path, entity: str = "events") -> list[str]:
+    """Return the texts of a TextLog entity (e.g. ``events``) in the order they were logged."""
+    target = "/" + entity.strip("/")
+    texts: list[str] = []
+    for chunk in _chunks(path):
+        if chunk.entity_path != target:
+            continue
+        batch = chunk.to_record_batch()
+        if "TextLog:text" in batch.schema.names:
+            texts += [t for row in batch.column("TextLog:text").to_pylist() if row for t in row]
+    return texts
+
+
 def read_scalar_series(path: Path, entity: str, timeline: str = "tick") -> np.ndarray:
     """Return the values of a Scalars entity (e.g. ``team/coverage``) in ``timeline`` order."""
     return read_scalar_timeseries(path, entity, timeline)[1]

@@ -217,18 +217,22 @@ def table_markdown(run: StudyRun, notes: Sequence[str] = ()) -> str:
             f"{n} robot(s) in {len(tipped)} trial(s) rolled over (tilt past "
             "`sim.tip_angle`) and stopped there; their trials count as they ended:",
             "",
-            *(f"- `{r['trial']}`: {r['robots_tipped']}" for r in tipped[:50]),
+            *_listed([f"- `{r['trial']}`: {r['robots_tipped']}" for r in tipped]),
             "",
         ]
     if failed:
         lines += ["## Failed trials", ""]
-        lines += [f"- `{r['trial']}`: {r['error'] or 'failed'}" for r in failed[:50]]
-        if len(failed) > 50:
-            lines.append(f"- … and {len(failed) - 50} more (results.csv lists them all)")
+        lines += _listed([f"- `{r['trial']}`: {r['error'] or 'failed'}" for r in failed])
         lines.append("")
     if notes:
         lines += ["## Figures", "", *(f"- {n}" for n in notes), ""]
     return "\n".join(lines)
+
+
+def _listed(items: list[str], cap: int = 50) -> list[str]:
+    """Return the first ``cap`` list lines, and a line saying how many more results.csv has."""
+    more = [f"- … and {len(items) - cap} more (results.csv lists them all)"]
+    return items[:cap] + (more if len(items) > cap else [])
 
 
 # -- figures ---------------------------------------------------------------------------------

@@ -276,7 +276,6 @@ class Trial:
         max_ticks = int(round(cfg.max_time / dt))
         bar = _progress(progress)
         wall0 = time.perf_counter()
-        reported = np.zeros(sim.n, dtype=bool)  # tipped-over robots already logged
         try:
             tick = 0
             while tick < max_ticks:
@@ -292,9 +291,8 @@ class Trial:
                     )
                 sim.tick(cmds)
                 tick += 1
-                for i in np.flatnonzero(sim.tipped & ~reported):
-                    reported[i] = True
-                    if rec is not None:
+                if rec is not None:  # robots that tipped over in this tick
+                    for i in np.flatnonzero(sim.tipped_at == sim.time):
                         rec.log_event(f"robot{i} tipped over at t={sim.tipped_at[i]:.1f} s", "WARN")
                 if rec is not None or tick % log_every == 0:
                     t0 = time.perf_counter()

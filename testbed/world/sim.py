@@ -162,8 +162,9 @@ class TeamSim:
         area is counted in `energy_seen_ground` (energy spent re-seeing known ground).
         """
         swath = 2.0 * self.cfg.lidar_range / self.terrain.grid.resolution**2
+        tipped = self.tipped
         for i in range(self.n):
-            if self.tipped[i]:
+            if tipped[i]:
                 continue  # its LiDAR no longer scans the plane it maps
             new = self._maps[i].integrate(self.scans[i], self.sense_rngs[i])
             expected = swath * self._step_distance[i]

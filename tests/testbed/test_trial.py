@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from testbed.app.cli import main
-from testbed.app.rrd import read_entity_paths, read_scalar_series
+from testbed.app.rrd import read_entity_paths, read_scalar_series, read_text_log
 from testbed.app.trial import Trial, TrialConfig, budget_for
 from testbed.core.config import ConfigError, from_dict
 from testbed.world.terrain import TerrainConfig
@@ -168,11 +168,13 @@ def test_a_robot_that_tips_over_is_reported_and_the_trial_goes_on(tmp_path, caps
             x, y, z = root.qpos[:3]
             root.qpos = np.array([x, y, z + 0.2, 0.0, 1.0, 0.0, 0.0])
 
-    s = Trial(cfg, out_root=tmp_path, on_plan=flip_robot0).run()
+    trial = Trial(cfg, out_root=tmp_path, on_plan=flip_robot0)
+    s = trial.run()
     r0, r1 = s["robots"]
     assert r0["tipped_over"] and r0["tipped_at"] == pytest.approx(calls[1], abs=0.15)
     assert r0["energy_used"] < 0.5 * r0["energy_budget"]  # it stopped where it fell
     assert not r1["tipped_over"] and r1["tipped_at"] is None
     assert r1["energy_used"] > 0.9 * r1["energy_budget"]  # its teammate explored on
-    rrd = Trial(cfg, out_root=tmp_path).run_dir / "recording.rrd"
-    assert "events" in " ".join(read_entity_paths(rrd))
+    events = read_text_log(trial.run_dir / "recording.rrd")
+    assert f"robot0 tipped over at t={r0['tipped_at']:.1f} s" in events
+    assert not any(e.startswith("robot1 tipped") for e in events)
