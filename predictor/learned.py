@@ -47,7 +47,7 @@ def build_network(stem: str, cfg: Any, preset: Preset, token_dim: int = 0) -> to
         return cfg.build(1)
     if stem in ("mpn", "mpn_paper"):
         return cfg.denoiser(token_dim)
-    if stem in ("unet_reg", "obstacle_head", "map_net", "map_net_traj"):
+    if stem in ("unet_reg", "obstacle_head", "map_net", "map_net_traj", "map_net_ft"):
         return cfg.build(token_dim)
     if stem == "cn":
         return cfg.build()

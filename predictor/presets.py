@@ -43,6 +43,7 @@ WEIGHTS: dict[str, str] = {
     "obstacle_head": "obstacle",
     "map_net": "map",
     "map_net_traj": "map --encoder spatial",
+    "map_net_ft": "map --finetune",
     "mpn": "mpn --variant 4cnet",
     "mpn_paper": "mpn --variant paper",
     "cn": "cn",
@@ -128,6 +129,7 @@ class Preset:
             "obstacle_head": self.reg,  # unet-reg's U-Net, fine-tuned with BCE + Dice
             "map_net": MapNetConfig(**dataclasses.asdict(self.reg)),  # 4cnet: map + obstacles
             "map_net_traj": MapNetTrajConfig(**dataclasses.asdict(self.reg)),  # 4cnet-traj
+            "map_net_ft": MapNetConfig(**dataclasses.asdict(self.reg)),  # 4cnet-ft
             "mpn": dataclasses.replace(self.mpn, prior=True, residual=True),
             "mpn_paper": dataclasses.replace(self.mpn, prior=False, residual=False),
             "cn": self.cn,

@@ -31,6 +31,9 @@ class GenerateArgs:
     """Dataset directory."""
     preset: PresetName = DEFAULT_PRESET
     """Preset whose dataset (D_MT) to generate (predictor.presets)."""
+    family: str = "sparse"
+    """World generator family of the terrains: sparse (the preset's own), garden or rocky
+    (predictor.data.families)."""
     count: int | None = None
     """Samples to write (None: the preset's count)."""
     seed: int = 0
@@ -116,6 +119,7 @@ def _refuse_other_dataset(out: Path, key: str, count: int, what: str) -> None:
 
 def generate_cmd(ns: GenerateArgs) -> int:
     """Return 0 after generating a dataset as the flags say."""
+    from predictor.data.families import with_family
     from predictor.data.generate import generate, generation_key
     from predictor.presets import get_preset
     from testbed.core.runio import ensure_dir
@@ -126,7 +130,10 @@ def generate_cmd(ns: GenerateArgs) -> int:
     out = Path(ns.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file; give a dataset directory")
-    preset = get_preset(ns.preset).data
+    try:
+        preset = with_family(get_preset(ns.preset).data, ns.family)
+    except ConfigError as exc:
+        raise ConfigError(f"--family: {exc}") from None
     count = preset.count if ns.count is None else ns.count
     if not ns.overwrite and out.is_dir():
         _refuse_other_dataset(out, generation_key(preset, ns.seed), count, "dataset")

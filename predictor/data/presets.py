@@ -59,8 +59,17 @@ class DataPreset:
     """Samples drawn on one terrain (each with its own robots and observed mask)."""
     test_fraction: float = 0.2
     """Share of maps (and so of samples) in the test split (paper: 20 %)."""
+    family: str = "sparse"
+    """Name of the world generator family the terrain fields below come from
+    (`predictor.data.families`; written into the manifest, for reports)."""
     roughness: float = 0.55
     """Diamond-Square persistence of the terrain, in (0, 1) (TerrainConfig.roughness)."""
+    hills: float = 0.0
+    """Share of the relief in smooth hills (TerrainConfig.hills; 0 = none)."""
+    hill_radius: float = 2.5
+    """Hill radius in metres (TerrainConfig.hill_radius)."""
+    ridges: float = 0.0
+    """Share of the relief in ridged noise (TerrainConfig.ridges; 0 = none)."""
     z_max: float = Z_MAX
     """Terrain elevation range in metres (the image is 0.6 * z / z_max)."""
     obstacles: ObstacleConfig = field(default_factory=ObstacleConfig)
@@ -70,6 +79,8 @@ class DataPreset:
         n = type(self).__name__
         if not self.name:
             raise ConfigError(f"{n}.name must not be empty")
+        if not self.family:
+            raise ConfigError(f"{n}.family must not be empty")
         check_range(n, "cells", self.cells, 8, 4096)
         check_range(n, "count", self.count, 1, 10**8)
         check_range(n, "world_size", self.world_size, 2.0, 500.0)
@@ -116,6 +127,9 @@ class DataPreset:
             resolution=self.resolution,
             z_max=self.z_max,
             roughness=self.roughness,
+            hills=self.hills,
+            hill_radius=self.hill_radius,
+            ridges=self.ridges,
             obstacles=self.obstacles,
         )
 

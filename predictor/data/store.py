@@ -309,7 +309,7 @@ def _describe(path: Path) -> str:
         f"dataset   {Path(path)}  ({m['kind']}, {m['version']})",
         f"preset    {p['name']}: {p['cells']} x {p['cells']} cells for {p['world_size']} m, "
         f"CSP {p['csp']}, coverage {p['coverage_min']}-{p['coverage_max']}, "
-        f"robots {p['robots_min']}-{p['robots_max']}",
+        f"robots {p['robots_min']}-{p['robots_max']}, family {p.get('family', 'sparse')}",
         f"seed      {m['seed']}",
         f"samples   {c['total']} (train {c['train']}, test {c['test']}) on {c['maps']} maps "
         f"(test maps {c['test_maps']}, split by map)",

@@ -86,6 +86,9 @@ class TrainArgs:
     embedding; spatial: traj_encoder_spatial, a per-location embedding); map: spatial trains
     4cnet-traj's map_net_traj (position-aware cross-attention to the spatial encoder's
     tokens, warm-started from map_net). None = pooled."""
+    finetune: bool = False
+    """map: fine-tune the shipped map_net (read from --weights-dir) into map_net_ft, the
+    weights of predictor 4cnet-ft (e.g. on another world family given with --mix)."""
     calibrate_only: bool = False
     """reg/mpn/aem/taem/obstacle/map: refit the weights' threshold and metrics on val; no
     training."""
@@ -159,6 +162,12 @@ def check_flags(args: TrainArgs, spec: NetSpec) -> None:
         able = [s.net for s in SPECS.values() if s.calibration is not None]
         raise ConfigError(
             f"--calibrate-only applies to {', '.join(able[:-1])} and {able[-1]}, not {spec.net}"
+        )
+    if args.finetune and spec.net != "map":
+        raise ConfigError(f"--finetune applies to map, not {spec.net}")
+    if args.finetune and args.encoder == "spatial":
+        raise ConfigError(
+            "--finetune fine-tunes 4cnet's map_net (pooled encoder); drop --encoder spatial"
         )
     for name in ("loss", "channels", "cond", "cn_depth", "encoder"):  # None = not given
         if getattr(args, name) is not None and name not in spec.flags:

@@ -232,7 +232,9 @@ def train_map_net(
 
     return _train_unet(
         "map-net", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress,
-        stem=stem, warm_start=map_net_init if stem == "map_net" else map_net_traj_init,
+        stem=stem,
+        # map_net_ft starts as a plain copy of map_net (warm_start None).
+        warm_start={"map_net": map_net_init, "map_net_traj": map_net_traj_init}.get(stem),
     )
 
 

@@ -139,6 +139,8 @@ def _cmtp_stem(args: TrainArgs) -> str:
 
 
 def _map_stem(args: TrainArgs) -> str:
+    if args.finetune:
+        return "map_net_ft"
     return "map_net_traj" if args.encoder == "spatial" else "map_net"
 
 
@@ -177,8 +179,8 @@ def _fit_map(job: Job) -> Trained:
 
     p, a = job.preset, job.args
     stem = _map_stem(a)
-    start = "map_net" if stem == "map_net_traj" else "unet_reg"
-    if start == "map_net":  # the pooled encoder's tokens are not the spatial one's
+    start = "unet_reg" if stem == "map_net" else "map_net"
+    if stem == "map_net_traj":  # the pooled encoder's tokens are not the spatial one's
         from predictor.learned import load_network
 
         init, _ = load_network("map_net", p, job.wdir, _pooled_token_dim(job))
@@ -427,6 +429,8 @@ SPECS: dict[str, NetSpec] = {
                 "map_net": ("traj_encoder", "unet_reg"),
                 # 4cnet-traj: warm-started from map_net, attends to the spatial encoder.
                 "map_net_traj": ("traj_encoder", "traj_encoder_spatial", "map_net"),
+                # 4cnet-ft: map_net fine-tuned (--finetune), e.g. on other world families.
+                "map_net_ft": ("traj_encoder", "map_net"),
             },
             6000,
             32,

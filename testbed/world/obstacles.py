@@ -19,7 +19,7 @@ from scipy.spatial import ConvexHull
 from testbed.core.config import ConfigError, check_range
 from testbed.core.maps import OBSTACLE_HEIGHT
 
-Kind = Literal["bush", "trees", "bed", "hedge", "plot", "grove"]
+Kind = Literal["bush", "trees", "bed", "hedge", "plot", "grove", "rock", "outcrop"]
 KINDS: tuple[str, ...] = get_args(Kind)
 SPARSE_KINDS = ("bush", "trees", "bed")  # the default (sparse) world's kinds
 
@@ -43,7 +43,9 @@ class ObstacleConfig:
     kinds: tuple[Kind, ...] = SPARSE_KINDS
     """Obstacle kinds to draw from: bush (lobed blob), trees (trunk cluster), bed (long bent
     bed), hedge (long straight, L- or U-shaped row), plot (rectangular flower beds in rows,
-    some joined into dead-end combs), grove (ring of trunks around a pocket with one way in)."""
+    some joined into dead-end combs), grove (ring of trunks around a pocket with one way in),
+    rock (one angular, faceted boulder), outcrop (a bent ridge of overlapping boulders; rock
+    and outcrop are the `rocky` data family's shapes, held out from training)."""
     shares: tuple[float, ...] = ()
     """Share of the target area per entry of kinds (same length, >= 0, not all 0; normalised):
     kinds are then placed one after another in the listed order, each up to its share (a kind
@@ -282,6 +284,60 @@ def _grove(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
     return pieces
 
 
+def _boulder(
+    centre: np.ndarray, radius: float, rng: np.random.Generator, extra: np.ndarray | None = None
+) -> np.ndarray:
+    """Return an angular convex boulder: the hull of 5-8 points on a squashed, rotated ellipse
+    (and of ``extra`` points, world metres, when given).
+
+    Few vertices at random angles give long straight facets and sharp corners, unlike the
+    round 8-9-gons of bushes and trunks."""
+    n = int(rng.integers(5, 9))
+    ang = rng.uniform(0.0, 2 * np.pi, n)
+    r = radius * rng.uniform(0.6, 1.0, n)
+    squash = rng.uniform(0.45, 1.0)
+    pts = np.column_stack([r * np.cos(ang), squash * r * np.sin(ang)])
+    h = rng.uniform(0.0, 2 * np.pi)
+    rot = np.array([[np.cos(h), -np.sin(h)], [np.sin(h), np.cos(h)]])
+    # Anchor three points so the hull is never degenerate (all draws on one side).
+    anchors = radius * np.array([[1.0, 0.0], [-0.5, 0.8 * squash], [-0.5, -0.8 * squash]])
+    out = centre + np.vstack([pts, 0.6 * anchors]) @ rot.T
+    return _hull(out if extra is None else np.vstack([out, extra]))
+
+
+def _rock(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+    """Return one boulder, 0.6-1.4 m across."""
+    return [_boulder(centre, rng.uniform(0.3, 0.7), rng)]
+
+
+def _outcrop(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+    """Return an outcrop: 3-6 boulders along a bent spine 1.5-5 m long, each pair of
+    neighbours sharing a short segment across the spine, so the ridge is one solid obstacle."""
+    heading = rng.uniform(0.0, 2 * np.pi)
+    p = np.zeros(2)
+    spine, radii = [], []
+    for _ in range(int(rng.integers(3, 7))):
+        radius = rng.uniform(0.35, 0.75)
+        if spine:
+            p = p + 0.55 * (radii[-1] + radius) * np.array([np.cos(heading), np.sin(heading)])
+        spine.append(p.copy())
+        radii.append(radius)
+        heading += rng.normal(0.0, 0.5)
+    spine_arr = centre + np.array(spine) - (spine[0] + spine[-1]) / 2
+    joints = []  # the segment neighbours i and i + 1 share: across the spine at its midpoint
+    for i in range(len(spine_arr) - 1):
+        a, b = spine_arr[i], spine_arr[i + 1]
+        d = (b - a) / np.linalg.norm(b - a)
+        half = 0.35 * min(radii[i], radii[i + 1]) * np.array([-d[1], d[0]])
+        mid = (a + b) / 2
+        joints.append(np.array([mid - half, mid + half]))
+    pieces = []
+    for i, (q, r) in enumerate(zip(spine_arr, radii, strict=True)):
+        ends = [joints[j] for j in (i - 1, i) if 0 <= j < len(joints)]
+        pieces.append(_boulder(q, r, rng, np.vstack(ends)))
+    return pieces
+
+
 WALL_WIDTH = 0.5  # m, a room wall's hedge (the hedge kind is 0.45-0.7 m wide)
 WALL_JITTER = 0.15  # share of the room side a wall line may move from the regular grid
 
@@ -350,6 +406,8 @@ MAKERS = {
     "hedge": _hedge,
     "plot": _plot,
     "grove": _grove,
+    "rock": _rock,
+    "outcrop": _outcrop,
 }
 
 

@@ -48,6 +48,10 @@ class TerrainConfig:
     hill_radius: float = 2.5
     """Gaussian radius (sigma) of a hill in metres, in [0.5, 50]; one hill per
     (3 * hill_radius)^2 of area on average."""
+    ridges: float = 0.0
+    """Share in [0, 1] of the relief given to ridged noise (1 - |2 d - 1| of a second
+    Diamond-Square draw d: sharp crests and creases, unlike the rounded hills) blended in after
+    `hills`; 0 = none (every world before the `rocky` data family)."""
     obstacles: ObstacleConfig = ObstacleConfig()
     """Obstacle shapes and density (with `file`: only height is used; the resolved config
     records the file's obstacle share as fraction)."""
@@ -69,6 +73,7 @@ class TerrainConfig:
         check_range(n, "roughness", self.roughness, 0.0, 1.0, lo_open=True)
         check_range(n, "hills", self.hills, 0.0, 1.0)
         check_range(n, "hill_radius", self.hill_radius, 0.5, 50.0)
+        check_range(n, "ridges", self.ridges, 0.0, 1.0)
         if self.file is None and self.obstacles.fraction > GENERATED_FRACTION_MAX:
             raise ConfigError(
                 f"ObstacleConfig.fraction = {self.obstacles.fraction} is out of range for a "
@@ -161,14 +166,17 @@ def hill_field(
     return z / top if top > 0 else z
 
 
-def generate_heights(cfg: TerrainConfig, rng: np.random.Generator) -> np.ndarray:
-    """Return float32 heights in metres ``[rows, cols]`` spanning exactly ``[0, z_max]``."""
-    rows, cols = cfg.shape
-    # One Diamond-Square square covers the longer side; a 45 x 15 m world is a crop of it.
-    n = max(1, int(np.ceil(np.log2(max(rows, cols)))))
-    ds = diamond_square(n, cfg.roughness, rng)
-    cells_per_ds = (2**n) / max(rows, cols)
-    # Sample Diamond-Square at cell centres by bilinear interpolation.
+def _unit(z: np.ndarray) -> np.ndarray:
+    """Return ``z`` shifted and scaled to [0, 1] (all zeros stay zeros)."""
+    z = z - z.min()
+    top = z.max()
+    return z / top if top > 0 else z
+
+
+def _sample_cells(ds: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Return a Diamond-Square square sampled at the cell centres of a ``rows x cols`` grid
+    (bilinear; the square covers the longer side, so a 45 x 15 m world is a crop of it)."""
+    cells_per_ds = (ds.shape[0] - 1) / max(rows, cols)
     y = (np.arange(rows) + 0.5) * cells_per_ds
     x = (np.arange(cols) + 0.5) * cells_per_ds
     yi = np.clip(np.floor(y).astype(int), 0, ds.shape[0] - 2)
@@ -179,17 +187,23 @@ def generate_heights(cfg: TerrainConfig, rng: np.random.Generator) -> np.ndarray
     b = ds[np.ix_(yi, xi + 1)]
     c = ds[np.ix_(yi + 1, xi)]
     d = ds[np.ix_(yi + 1, xi + 1)]
-    z = (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty
-    z -= z.min()
-    top = z.max()
-    z = z / top if top > 0 else z
+    return (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty
+
+
+def generate_heights(cfg: TerrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """Return float32 heights in metres ``[rows, cols]`` spanning exactly ``[0, z_max]``."""
+    rows, cols = cfg.shape
+    n = max(1, int(np.ceil(np.log2(max(rows, cols)))))
+    z = _unit(_sample_cells(diamond_square(n, cfg.roughness, rng), rows, cols))
     if cfg.hills > 0:
         # Drawn after Diamond-Square, so hills = 0 leaves the sparse world's bytes unchanged.
         hills = hill_field((rows, cols), cfg.resolution, cfg.hill_radius, rng)
         z = (1.0 - cfg.hills) * z + cfg.hills * hills
-        z -= z.min()
-        top = z.max()
-        z = z / top if top > 0 else z
+        z = _unit(z)
+    if cfg.ridges > 0:
+        # Drawn last, so ridges = 0 leaves every earlier world's bytes unchanged.
+        d = _unit(_sample_cells(diamond_square(n, cfg.roughness, rng), rows, cols))
+        z = _unit((1.0 - cfg.ridges) * z + cfg.ridges * (1.0 - np.abs(2.0 * d - 1.0)))
     return (z * cfg.z_max).astype(np.float32)
 
 

@@ -177,6 +177,22 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     assert own.name == "4cnet-nocn-nohead" and not np.array_equal(
         own.predict(obs, mask, np.zeros_like(obs)).image, img
     )
+    # --finetune: map_net_ft starts as a copy of map_net (at a learning rate of 1e-9 it stays
+    # one) and trains on --data plus --mix (here the same set); 4cnet-ft loads it.
+    ft = ["train", "map", "--finetune", "--steps", "2", "--lr", "1e-9", "--mix", str(data)]
+    assert main([*ft, "--run-dir", str(tmp_path / "ft"), *common]) == 0
+    side_ft = json.loads((w / "map_net_ft_small.json").read_text())
+    assert side_ft["init"] == "map_net" and side_ft["mix"] == str(data)
+    from predictor.learned import load_network, load_traj_encoder
+
+    dim = load_traj_encoder("small", w)[0].token_dim
+    a = load_network("map_net", "small", w, dim)[0].state_dict()
+    b = load_network("map_net_ft", "small", w, dim)[0].state_dict()
+    assert a.keys() == b.keys()
+    assert max(float((a[k].float() - b[k].float()).abs().max()) for k in a) < 1e-6
+    ft_pred = FourCNet("4cnet-ft", resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False,
+                       map_stem="map_net_ft")
+    assert ft_pred.map_net is not None
     # `map_net=False` keeps the separate prior and head (and the MPN selects them always).
     kw = {"resolution": 7.5 / 32, "root": w, "use_cn": False}
     assert FourCNet(**kw, use_mpn=False, map_net=False).map_net is None

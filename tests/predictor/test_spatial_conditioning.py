@@ -135,6 +135,16 @@ def test_train_encoder_flag_applies_to_cmtp_and_map_only(tmp_path):
     assert SPECS["cmtp"].stem(TrainArgs("cmtp")) == "traj_encoder"
     assert SPECS["map"].stem(TrainArgs("map", encoder="spatial")) == "map_net_traj"
     assert SPECS["map"].stem(TrainArgs("map")) == "map_net"
+    # --finetune: map only, and map_net_ft has map_net's architecture (4cnet-ft loads it).
+    assert SPECS["map"].stem(TrainArgs("map", finetune=True)) == "map_net_ft"
+    with pytest.raises(ConfigError, match="--finetune applies to map, not reg"):
+        check_flags(TrainArgs("reg", finetune=True), SPECS["reg"])
+    with pytest.raises(ConfigError, match="drop --encoder spatial"):
+        check_flags(TrainArgs("map", finetune=True, encoder="spatial"), SPECS["map"])
+    from predictor.presets import get_preset
+
+    p = get_preset("small")
+    assert p.weights_config("map_net_ft") == p.weights_config("map_net")
 
 
 def _traj_predictor(blind: bool) -> object:

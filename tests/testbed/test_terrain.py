@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import trimesh
 from scipy import ndimage
+from scipy.spatial import ConvexHull
 
 from testbed.core.config import ConfigError, from_dict
 from testbed.world.obstacles import ObstacleConfig
@@ -130,6 +131,57 @@ def test_bad_terrain_config_names_the_field():
     with pytest.raises(ConfigError, match="ObstacleConfig.fraction"):
         from_dict(TerrainConfig, {"obstacles": {"fraction": 0.9}})
     with pytest.raises(ConfigError, match="ObstacleConfig.kinds"):
-        ObstacleConfig(kinds=("rock",))
+        ObstacleConfig(kinds=("boulder",))
     with pytest.raises(ConfigError, match="whole number"):
         TerrainConfig(size=(15.05, 15.0))
+
+
+def test_ridges_add_sharp_crests_in_the_same_range():
+    base = TerrainConfig(size=(12.0, 12.0))
+    flat = generate_terrain(base, seed=0).grid
+    cfg = TerrainConfig(size=(12.0, 12.0), ridges=0.6)
+    ridged = generate_terrain(cfg, seed=0).grid
+    assert ridged.heights.tobytes() == generate_terrain(cfg, seed=0).grid.heights.tobytes()
+    assert ridged.heights.tobytes() != flat.heights.tobytes()
+    assert ridged.heights.min() == pytest.approx(0.0)
+    assert ridged.heights.max() == pytest.approx(0.3, abs=1e-6)
+    # Ridges are drawn after everything else: the obstacles of the same seed do not move.
+    assert np.array_equal(ridged.obstacles, flat.obstacles)
+
+    # A crest is a kink: the second difference of ridged relief is larger than plain DS's.
+    def kinks(h):
+        return np.abs(np.diff(h.astype(np.float64), n=2, axis=1)).mean()
+
+    assert kinks(ridged.heights) > 1.2 * kinks(flat.heights)
+    with pytest.raises(ConfigError, match="TerrainConfig.ridges"):
+        TerrainConfig(ridges=-0.1)
+
+
+@pytest.mark.parametrize("kind", ["rock", "outcrop"])
+def test_rock_kinds_are_angular_convex_pieces(kind):
+    from testbed.world.obstacles import MAKERS
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        pieces = MAKERS[kind](np.array([5.0, 5.0]), rng)
+        assert (len(pieces) == 1) if kind == "rock" else (3 <= len(pieces) <= 6)
+        for poly in pieces:
+            # Convex, counter-clockwise, few vertices (angular, unlike the 8-9-gon bushes).
+            assert 3 <= len(poly) <= 11
+            assert len(ConvexHull(poly).vertices) == len(poly)
+            x, y = poly[:, 0], poly[:, 1]
+            assert np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)) > 0
+        span = np.ptp(np.vstack(pieces), axis=0).max()
+        assert (0.4 < span < 1.5) if kind == "rock" else (1.0 < span < 7.0)
+    cfg = TerrainConfig(size=(15.0, 15.0), obstacles=ObstacleConfig(
+        fraction=0.15, border=0.7, kinds=("outcrop", "rock"), shares=(2.0, 1.0), join=0.2))
+    g = generate_terrain(cfg, seed=1).grid
+    assert abs(g.obstacles.mean() - 0.15) <= 0.01
+    # An outcrop's boulders overlap: each one is a single connected obstacle blob.
+    if kind == "outcrop":
+        from testbed.world.obstacles import Obstacle, rasterize
+
+        for _ in range(10):
+            pieces = MAKERS[kind](np.array([10.0, 10.0]), rng)
+            mask = rasterize([Obstacle("outcrop", tuple(pieces), 0.0, 0.7)], (200, 200), 0.1)
+            assert ndimage.label(mask, structure=np.ones((3, 3)))[1] == 1

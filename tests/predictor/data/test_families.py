@@ -1,0 +1,54 @@
+"""World generator families of D_MT (`fourcnet data generate --family`): the terrain a
+dataset's maps are drawn from, matching the exploration study's world presets."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from predictor.data import MapDataset
+from predictor.data.cli import main
+from predictor.data.families import FAMILIES, with_family
+from predictor.presets import get_preset
+from testbed.app.worlds import trial_config
+from testbed.core.config import ConfigError, to_dict
+
+
+def test_sparse_is_the_preset_and_the_others_are_the_world_presets() -> None:
+    small = get_preset("small").data
+    assert with_family(small, "sparse") == small  # D_MT of every shipped network
+    for name in ("garden", "rocky"):
+        fam = with_family(small, name).terrain_config()
+        world = trial_config({"world": name}).terrain
+        keys = ("roughness", "hills", "hill_radius", "ridges", "z_max")
+        assert {k: getattr(fam, k) for k in keys} == {k: getattr(world, k) for k in keys}
+        assert to_dict(fam.obstacles) == to_dict(world.obstacles), name
+    # The held-out family shares no obstacle kind with the families networks train on.
+    trained = {k for f in ("sparse", "garden") for k in FAMILIES[f]["obstacles"].kinds}
+    assert not trained & set(FAMILIES["rocky"]["obstacles"].kinds)
+    with pytest.raises(ConfigError, match="unknown data family 'jungle'; choose one of sparse"):
+        with_family(small, "jungle")
+
+
+def test_cli_generates_a_family_and_names_a_bad_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "rocky8"
+    args = ["generate", "--family", "rocky", "--count", "8", "--out", str(out), "--seed", "3"]
+    assert main([*args, "--workers", "1", "--no-progress"], "fourcnet data") == 0
+    preset = json.loads((out / "manifest.json").read_text())["preset"]
+    assert preset["family"] == "rocky" and preset["ridges"] == 0.6
+    assert preset["obstacles"]["kinds"] == ["outcrop", "rock"]
+    assert main(["info", str(out)], "fourcnet data") == 0
+    assert "family rocky" in capsys.readouterr().out
+    ds = MapDataset(out, "all")
+    truth = np.stack([ds[i]["truth"] for i in range(len(ds))])
+    # Obstacles are 255 in the truth image; the family's 15 % of the area, on the 64-cell grid.
+    assert 0.10 < (truth == 255).mean() < 0.22
+    with pytest.raises(ConfigError, match="--family: unknown data family 'jungle'"):
+        main(["generate", "--family", "jungle", "--count", "8", "--out", str(tmp_path / "j")],
+             "fourcnet data")
+    assert not (tmp_path / "j").exists()
