@@ -102,10 +102,11 @@ class TrainArgs:
     """Copy the trained weights into --weights-dir (otherwise they stay in the run folder)."""
     limit: int | None = None
     """Use only the first N training samples."""
-    mix: Path | None = None
-    """A second map-trajectory dataset whose training samples join --data's (e.g. in-loop
-    samples from `fourcnet data from-trials`); validation stays on --data's maps."""
-    mix_repeat: int = 1
+    mix: tuple[Path, ...] = ()
+    """Map-trajectory datasets whose training samples join --data's (e.g. in-loop samples
+    from `fourcnet data from-trials`, or D_MT of another family: `--mix data/garden
+    data/trials`); validation stays on --data's maps."""
+    mix_repeat: tuple[int, ...] = (1,)
     """How many times the --mix samples are repeated in the mix (weights them up)."""
 
 
@@ -163,6 +164,8 @@ def check_flags(args: TrainArgs, spec: NetSpec) -> None:
         raise ConfigError(
             f"--calibrate-only applies to {', '.join(able[:-1])} and {able[-1]}, not {spec.net}"
         )
+    if args.mix:
+        mix_repeats(args)
     if args.finetune and spec.net != "map":
         raise ConfigError(f"--finetune applies to map, not {spec.net}")
     if args.finetune and args.encoder == "spatial":
@@ -345,17 +348,47 @@ def _datasets(args: TrainArgs, spec: NetSpec):
             "test and val: regenerate it with at least 2 held-out maps)"
         )
     data = ArrayData.from_dataset(train_ds, args.limit)
-    if args.mix is not None and spec.dataset == "D_MT":
-        mix_ds = MapDataset(args.mix, "train")
-        if len(mix_ds) == 0:
-            raise DatasetError(f"--mix {args.mix} has no training samples")
-        if args.mix_repeat < 1:
-            raise DatasetError(f"--mix-repeat = {args.mix_repeat}: give 1 or more")
-        try:
-            data = ArrayData.concat(data, ArrayData.from_dataset(mix_ds), args.mix_repeat)
-        except ValueError as exc:
-            raise DatasetError(f"--mix {args.mix}: {exc}") from None
+    if args.mix and spec.dataset == "D_MT":
+        for path, repeat in zip(args.mix, mix_repeats(args), strict=True):
+            mix_ds = MapDataset(path, "train")
+            if len(mix_ds) == 0:
+                raise DatasetError(f"--mix {path} has no training samples")
+            try:
+                data = ArrayData.concat(data, ArrayData.from_dataset(mix_ds), repeat)
+            except ValueError as exc:
+                raise DatasetError(f"--mix {path}: {exc}") from None
     return train_ds, data, ArrayData.from_dataset(val_ds, 1000)
+
+
+def mix_repeats(args: TrainArgs) -> tuple[int, ...]:
+    """Return one repeat count per --mix dataset (a single --mix-repeat applies to all);
+    raise ConfigError naming the flags when the counts do not fit."""
+    reps = tuple(args.mix_repeat)
+    if any(r < 1 for r in reps):
+        raise ConfigError(f"--mix-repeat = {' '.join(map(str, reps))}: give 1 or more")
+    if len(reps) == 1:
+        return reps * len(args.mix)
+    if len(reps) != len(args.mix):
+        raise ConfigError(
+            f"--mix-repeat has {len(reps)} values for {len(args.mix)} --mix datasets; give one "
+            "value for all or one per dataset"
+        )
+    return reps
+
+
+def _mix_meta(args: TrainArgs) -> dict:
+    """Return the sidecar fields naming the --mix datasets (one: plain values, as before
+    several were allowed; several: lists in --mix order)."""
+    from predictor.weights import sha256
+
+    if not args.mix:
+        return {}
+    reps = mix_repeats(args)
+    paths = [str(p) for p in args.mix]
+    shas = [sha256(Path(p) / "manifest.json") for p in args.mix]
+    if len(paths) == 1:
+        return {"mix": paths[0], "mix_manifest_sha256": shas[0], "mix_repeat": reps[0]}
+    return {"mix": paths, "mix_manifest_sha256": shas, "mix_repeat": list(reps)}
 
 
 def _run(
@@ -383,15 +416,7 @@ def _run(
         "preset": preset.name,
         "dataset": train_ds.manifest.get("version"),
         "dataset_manifest_sha256": sha256(Path(src) / "manifest.json"),
-        **(
-            {
-                "mix": str(args.mix),
-                "mix_manifest_sha256": sha256(Path(args.mix) / "manifest.json"),
-                "mix_repeat": args.mix_repeat,
-            }
-            if args.mix is not None
-            else {}
-        ),
+        **_mix_meta(args),
         "dataset_seed": train_ds.manifest.get("seed"),
         "dataset_count": train_ds.manifest.get("counts", {}).get("total"),
         "train": dataclasses.asdict(cfg),

@@ -178,11 +178,14 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
         own.predict(obs, mask, np.zeros_like(obs)).image, img
     )
     # --finetune: map_net_ft starts as a copy of map_net (at a learning rate of 1e-9 it stays
-    # one) and trains on --data plus --mix (here the same set); 4cnet-ft loads it.
-    ft = ["train", "map", "--finetune", "--steps", "2", "--lr", "1e-9", "--mix", str(data)]
+    # one) and trains on --data plus each --mix (here the same set twice, repeated 1 and 2
+    # times); 4cnet-ft loads it.
+    ft = ["train", "map", "--finetune", "--steps", "2", "--lr", "1e-9"]
+    ft += ["--mix", str(data), str(data), "--mix-repeat", "1", "2"]
     assert main([*ft, "--run-dir", str(tmp_path / "ft"), *common]) == 0
     side_ft = json.loads((w / "map_net_ft_small.json").read_text())
-    assert side_ft["init"] == "map_net" and side_ft["mix"] == str(data)
+    assert side_ft["init"] == "map_net" and side_ft["mix"] == [str(data), str(data)]
+    assert side_ft["mix_repeat"] == [1, 2] and side_ft["samples"] == 4 * side["samples"]
     from predictor.learned import load_network, load_traj_encoder
 
     dim = load_traj_encoder("small", w)[0].token_dim
@@ -262,6 +265,10 @@ def test_train_flags_of_another_network_are_refused(data, capsys):
         (["train", "reg", "--channels", "16,32", "--data", str(data)], "--channels applies to mpn"),
         (["train", "mpn", "--cn-depth", "4", "--data", str(data)], "--cn-depth applies to cn"),
         (["train", "mlp", "--data", str(data)], "choose one of cmtp, reg"),
+        (["train", "reg", "--data", str(data), "--mix", str(data), str(data), "--mix-repeat",
+          "1", "2", "3"], "--mix-repeat has 3 values for 2 --mix datasets"),
+        (["train", "reg", "--data", str(data), "--mix", str(data), "--mix-repeat", "0"],
+         "--mix-repeat = 0: give 1 or more"),
     ]
     for argv, needle in cases:
         assert main(argv) == 2, argv
