@@ -21,12 +21,12 @@ def fixed_set() -> dict[str, np.ndarray]:
     return {"truth": truth, "mask": mask, "traj": traj, "obs": np.where(mask, truth, 0.0)}
 
 
-SHIPPED = ["unet-reg", "4cnet"]
+SHIPPED = ["unet-reg", "4cnet", "4cnet-ft"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
-    for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head", "map_net"):
+    for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head", "map_net", "map_net_ft"):
         assert weights_path(stem).is_file(), f"{weights_path(stem)} is not shipped"
     f = fixed_set
     pred = registry.make(name, None, resolution=get_preset("small").resolution, seed=0).predict(
@@ -37,7 +37,7 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
     ours = np.nanmean(metrics.mse(pred.image, f["truth"], ~f["mask"]))
     theirs = np.nanmean(metrics.mse(base.image, f["truth"], ~f["mask"]))
     assert ours < theirs, f"{name}: MSE {ours:.0f} vs inpaint {theirs:.0f}"
-    if name == "4cnet":
+    if name.startswith("4cnet"):
         assert pred.confidence is not None and pred.confidence.shape == f["truth"].shape
         assert (pred.confidence[f["mask"]] == 1).all()
         assert 0.0 <= pred.confidence.min() and pred.confidence.max() <= 1.0
@@ -45,7 +45,8 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
 
 @pytest.mark.parametrize(
     "name",
-    ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-sep", "4cnet-paper", "unet-reg", "aem", "taem"],
+    ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-sep", "4cnet-paper", "4cnet-ft", "unet-reg",
+     "aem", "taem"],
 )
 def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
     from testbed.app.trial import Trial, TrialConfig
@@ -80,3 +81,26 @@ def test_shipped_4cnet_beats_unet_reg_on_obstacles_within_5_percent_mse(fixed_se
     assert ours["oiou_unobserved"] > reg["oiou_unobserved"] + 0.01, got
     assert ours["mse_unobserved"] <= 1.05 * reg["mse_unobserved"], got
     assert ours["vts_unobserved"] >= reg["vts_unobserved"], got
+
+
+def test_shipped_4cnet_ft_beats_inpaint_on_the_held_out_rocky_family():
+    # Issue 10, item 3 on a fixed set: 24 samples of the rocky generator family (obstacle
+    # shapes and relief no network trained on), seed 987654: better MSE and OIOU than Telea.
+    from predictor.data.families import with_family
+
+    data = with_family(get_preset("small").data, "rocky")
+    rows = [s for k in range(3) for s in make_map_samples(data, 987654, k)]
+    truth = np.stack([r["truth"] for r in rows]).astype(np.float32) / 255.0
+    mask = np.stack([r["observed"] for r in rows])
+    traj = np.stack([r["trajectories"][-1] for r in rows]).astype(np.float32)
+    obs = np.where(mask, truth, 0.0)
+    got = {}
+    for name in ("4cnet-ft", "inpaint"):
+        p = registry.make(name, None, resolution=get_preset("small").resolution, seed=0).predict(
+            obs, mask, traj
+        )
+        m = metrics.evaluate(p.image, truth, mask, traj, p.threshold)
+        got[name] = {k: float(np.nanmean(v)) for k, v in m.items()}
+    ours, telea = got["4cnet-ft"], got["inpaint"]
+    assert ours["mse_unobserved"] < telea["mse_unobserved"], got
+    assert ours["oiou_unobserved"] > telea["oiou_unobserved"] + 0.05, got
