@@ -87,8 +87,8 @@ class TrainArgs:
     4cnet-traj's map_net_traj (position-aware cross-attention to the spatial encoder's
     tokens, warm-started from map_net). None = pooled."""
     finetune: bool = False
-    """map: fine-tune the shipped map_net (read from --weights-dir) into map_net_ft, the
-    weights of predictor 4cnet-ft (e.g. on another world family given with --mix)."""
+    """map: fine-tune the shipped map_net (read from the weights folder) into map_net_ft, the
+    weights of predictor 4cnet-ft (e.g. on another world family's maps mixed in)."""
     calibrate_only: bool = False
     """reg/mpn/aem/taem/obstacle/map: refit the weights' threshold and metrics on val; no
     training."""
@@ -103,11 +103,12 @@ class TrainArgs:
     limit: int | None = None
     """Use only the first N training samples."""
     mix: tuple[Path, ...] = ()
-    """Map-trajectory datasets whose training samples join --data's (e.g. in-loop samples
-    from `fourcnet data from-trials`, or D_MT of another family: `--mix data/garden
-    data/trials`); validation stays on --data's maps."""
+    """Map-trajectory datasets whose training samples join the training data (e.g. in-loop
+    samples from `fourcnet data from-trials`, or D_MT of another family: data/garden
+    data/trials); validation stays on the main dataset's maps."""
     mix_repeat: tuple[int, ...] = (1,)
-    """How many times the --mix samples are repeated in the mix (weights them up)."""
+    """How many times each mix dataset's samples are repeated (weights them up): one value
+    for all of them or one per dataset."""
 
 
 def _description() -> str:
