@@ -102,7 +102,7 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
                                  map_net=True, map_stem="map_net_traj", blind_encoder=True),
     # Session 11: 4cnet's map network fine-tuned on two world families (sparse D_MT and the
     # garden family, `fourcnet train map --finetune`; the CN is 4cnet's). Selectable beside
-    # 4cnet; docs/results.md, "Worlds from a held-out generator family".
+    # 4cnet; docs/results.md, "Session 11: a generator family held out from training".
     "4cnet-ft": _learned("4cnet", name="4cnet-ft", use_mpn=False, map_net=True,
                          map_stem="map_net_ft"),
     # The map network's own map (no obstacle decisions, no CN): the shipped CN's D_PM.

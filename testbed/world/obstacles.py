@@ -320,7 +320,7 @@ def _outcrop(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
         radius = rng.uniform(0.35, 0.75)
         if spine:
             p = p + 0.55 * (radii[-1] + radius) * np.array([np.cos(heading), np.sin(heading)])
-        spine.append(p.copy())
+        spine.append(p)
         radii.append(radius)
         heading += rng.normal(0.0, 0.5)
     spine_arr = centre + np.array(spine) - (spine[0] + spine[-1]) / 2

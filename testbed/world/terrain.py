@@ -135,9 +135,7 @@ def diamond_square(n: int, roughness: float, rng: np.random.Generator) -> np.nda
             h[rr, cc] = acc / cnt + rng.uniform(-amp, amp, rr.shape)
         step = half
         amp *= roughness
-    h -= h.min()
-    top = h.max()
-    return h / top if top > 0 else h
+    return _unit(h)
 
 
 def hill_field(
