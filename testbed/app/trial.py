@@ -24,7 +24,7 @@ from testbed.core.runio import SUMMARY, MetricsLog, StagedRun, write_json_atomic
 from testbed.world.lidar import HIT_OBSTACLE, HIT_ROBOT
 from testbed.world.sim import SimConfig, TeamSim
 from testbed.world.starts import LAYOUTS, start_poses
-from testbed.world.terrain import TerrainConfig, generate_terrain
+from testbed.world.terrain import TerrainConfig, cached_terrain
 
 BUDGETS = {"low": 0.2, "medium": 0.4, "high": 0.6}  # share of the area the budget could sweep
 
@@ -137,11 +137,16 @@ def overlap_share(observed: list[np.ndarray]) -> float:
     return float(100.0 * (count > 1).mean())
 
 
-def _obstacle_points(frame) -> np.ndarray:
-    """Return world ``[k, 2]`` points of beams that hit obstacles or robots (not terrain)."""
-    keep = np.isin(frame.hit_kind, (HIT_OBSTACLE, HIT_ROBOT)) & np.isfinite(frame.scan.ranges)
-    pts = frame.origin + frame.directions[keep] * frame.scan.ranges[keep, None]
-    return pts[:, :2]
+def _control_points(frame, teammate_body: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Return ``(obstacle points [k, 2], teammate points [j, 2] or None)`` of a scan frame.
+
+    With `teammate_body` 0 the beams that hit robots are obstacle points like any other (in
+    beam order, the behaviour before session 12); otherwise they are passed apart, for the
+    policy to stand each for a teammate's body.
+    """
+    if teammate_body <= 0.0:
+        return frame.points_xy((HIT_OBSTACLE, HIT_ROBOT)), None
+    return frame.points_xy((HIT_OBSTACLE,)), frame.points_xy((HIT_ROBOT,))
 
 
 class Trial:
@@ -166,7 +171,7 @@ class Trial:
         self.viewer = viewer
         ss = np.random.SeedSequence([cfg.seed, 0x7121A1])
         start_rng = np.random.default_rng(ss.spawn(1)[0])
-        self.terrain = generate_terrain(cfg.terrain, cfg.seed)
+        self.terrain = cached_terrain(cfg.terrain, cfg.seed)
         self.starts = start_poses(self.terrain.grid, cfg.robots, cfg.layout, start_rng)
         self.budget = budget_for(cfg)
         self.sim = TeamSim(self.terrain, self.starts, cfg.sim, [self.budget] * cfg.robots, cfg.seed)
@@ -179,7 +184,7 @@ class Trial:
         starts_xy = np.array([p[:2] for p in self.starts])
         self.territories: list[np.ndarray | None] = [
             territory_mask(g, starts_xy, i)
-            if planner_cfg.territory == "starts" and cfg.robots > 1
+            if planner_cfg.territory != "none" and cfg.robots > 1
             else None
             for i in range(cfg.robots)
         ]
@@ -272,6 +277,7 @@ class Trial:
             rec.log_world(self.terrain.grid)
         dt = 1.0 / cfg.sim.control_rate
         plan_every = max(1, int(round(cfg.plan_period / dt)))
+        body = self.planner_config.teammate_body
         log_every = max(1, int(round(cfg.log_period / dt)))
         max_ticks = int(round(cfg.max_time / dt))
         bar = _progress(progress)
@@ -286,8 +292,9 @@ class Trial:
                 cmds = np.zeros((sim.n, 2))
                 for i in range(sim.n):
                     pose = sim.world.pose(i)
+                    points, mates = _control_points(sim.scans[i], body)
                     cmds[i] = self.policies[i].control(
-                        (pose[0], pose[1], pose[3]), _obstacle_points(sim.scans[i]), dt
+                        (pose[0], pose[1], pose[3]), points, dt, teammate_xy=mates
                     )
                 sim.tick(cmds)
                 tick += 1

@@ -10,6 +10,7 @@ obstacle when its centre lies inside any piece), so map and physics agree.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal, get_args
 
 import numpy as np
@@ -71,6 +72,18 @@ class ObstacleConfig:
     """Range (min, max) in metres of a doorway's clear width (rooms only; >= min_gap)."""
     open_walls: float = 0.2
     """Probability in [0, 1] that a wall between two rooms is left out (rooms only)."""
+    patches: float = 0.0
+    """Thickets: share of the world area, in [0, 0.8], that lies in dense patches (0 = none,
+    every obstacle placed anywhere, the behaviour before session 12). The patches are the
+    cells where a smooth random field (white noise blurred over `patch_radius`) is highest;
+    `clustered` of the obstacle area is placed inside them first, the rest anywhere. Open
+    meadows between thickets: ground that a robot which knows (or predicts) the map sweeps
+    at the full swath, while one that plans through unknown space as free drives into
+    thickets where walls and occlusion halve what it sees."""
+    patch_radius: float = 2.0
+    """Length scale in metres of the thicket patches (the blur's sigma; 0.5 to 10)."""
+    clustered: float = 0.8
+    """Share in [0, 1] of the obstacle area placed inside the patches (patches only)."""
 
     def __post_init__(self) -> None:
         n = type(self).__name__
@@ -83,6 +96,9 @@ class ObstacleConfig:
         if self.rooms != 0.0:
             check_range(n, "rooms", self.rooms, 3.0, 20.0)
         check_range(n, "open_walls", self.open_walls, 0.0, 1.0)
+        check_range(n, "patches", self.patches, 0.0, 0.8)
+        check_range(n, "patch_radius", self.patch_radius, 0.5, 10.0)
+        check_range(n, "clustered", self.clustered, 0.0, 1.0)
         lo, hi = self.doorway
         if not (self.min_gap <= lo <= hi <= 5.0):
             raise ConfigError(
@@ -114,7 +130,12 @@ class Obstacle:
     z_top: float
 
     def meshes(self) -> list[trimesh.Trimesh]:
-        """Return one convex trimesh prism per piece, vertices in world metres."""
+        """Return one convex trimesh prism per piece, vertices in world metres (built once per
+        obstacle; callers must not modify them)."""
+        return self._meshes
+
+    @cached_property
+    def _meshes(self) -> list[trimesh.Trimesh]:
         out = []
         for poly in self.pieces:
             bottom = np.column_stack([poly, np.full(len(poly), self.z_bottom)])

@@ -21,6 +21,7 @@ OVERSHOOT_TRIES = 100  # fitting draws refused for overshooting before one may o
 SETTLE_TRIES = 200  # refused draws after which a share within tolerance below target is kept
 POCKET_SLACK = 0.25  # m^2 of passable space a join may cut off (slivers between lobes)
 SEVERAL = -1  # `near_group` value of a cell near two or more groups
+PATCH_TRIES = 300  # refused draws in a row after which the thicket patches count as full
 
 
 def place_obstacles(
@@ -59,6 +60,11 @@ def place_obstacles(
                 f"world; raise fraction, raise rooms (now {cfg.rooms} m) or open_walls "
                 f"(now {cfg.open_walls})"
             )
+    if cfg.patches > 0:
+        # Thickets first: `clustered` of the target inside the patches, kinds drawn by share.
+        placer.region(thicket_mask(cfg, heights.shape, resolution, rng))
+        _fill_patches(cfg, placer, rng, placer.covered + cfg.clustered * (target - placer.covered))
+        placer.region(None)
     if cfg.shares:  # the kinds share what the walls left of the target
         cum = placer.covered + np.cumsum(cfg.shares) / sum(cfg.shares) * (target - placer.covered)
         phases = [((k,), float(t)) for k, t in zip(cfg.kinds, cum, strict=True)]
@@ -90,6 +96,37 @@ def place_obstacles(
             if placer.accept(cand):
                 misses = over = 0
     return placer.placed
+
+
+def thicket_mask(
+    cfg: ObstacleConfig, shape: tuple[int, int], resolution: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Return bool ``shape``: the `cfg.patches` share of cells where white noise blurred with
+    sigma `cfg.patch_radius` (metres) is highest (the thicket patches)."""
+    noise = rng.standard_normal(shape)
+    field = ndimage.gaussian_filter(noise, cfg.patch_radius / resolution, mode="reflect")
+    return field >= np.quantile(field, 1.0 - cfg.patches)
+
+
+def _fill_patches(
+    cfg: ObstacleConfig, placer: _Placer, rng: np.random.Generator, goal: float
+) -> None:
+    """Place obstacles drawn in the placer's region until `goal` cells are covered or
+    PATCH_TRIES draws in a row fail (the patches are full; the later phases then place what
+    is missing anywhere). Kinds are drawn with probability by `cfg.shares` (uniform
+    without)."""
+    probs = np.asarray(cfg.shares or [1.0] * len(cfg.kinds), dtype=np.float64)
+    probs = probs / probs.sum()
+    misses = 0
+    while placer.covered < goal and misses < min(cfg.attempts, PATCH_TRIES):
+        if placer.free.size == placer.ring.size == 0:
+            break
+        misses += 1
+        kind = cfg.kinds[int(rng.choice(len(cfg.kinds), p=probs))]
+        join = placer.ring.size > 0 and (placer.free.size == 0 or rng.uniform() < cfg.join)
+        cand = placer.candidate(kind, rng, join)
+        if cand is not None and placer.accept(cand):
+            misses = 0
 
 
 def _shortfall(cfg: ObstacleConfig, extent: tuple[float, float], placer: _Placer) -> ConfigError:
@@ -145,6 +182,7 @@ class _Placer:
         b = int(np.ceil(cfg.border / res))
         self.inner = np.zeros(shape, dtype=bool)
         self.inner[b : rows - b, b : cols - b] = True
+        self.within: np.ndarray | None = None  # where reference points may lie (None: inner)
         self.placed: list[Obstacle] = []
         self.groups: list[int] = []  # group id of each placed obstacle
         self.box_lo = np.zeros((0, 2))
@@ -161,12 +199,18 @@ class _Placer:
             self.passable = int((~self.blocked).sum())
         self._refresh()
 
+    def region(self, mask: np.ndarray | None) -> None:
+        """Draw reference points only within bool `mask` (and the border), or anywhere."""
+        self.within = None if mask is None else self.inner & mask
+        self._refresh()
+
     def _refresh(self) -> None:
         """Recompute the cells reference points are drawn from (after each placement)."""
-        self.free = np.flatnonzero(self.inner & (self.near_group == 0))
+        inner = self.inner if self.within is None else self.within
+        self.free = np.flatnonzero(inner & (self.near_group == 0))
         # Joins start from cells near exactly one group, outside it.
         self.ring = (
-            np.flatnonzero(self.inner & (self.near_group > 0) & ~self.occupied)
+            np.flatnonzero(inner & (self.near_group > 0) & ~self.occupied)
             if self.cfg.join > 0
             else np.zeros(0, dtype=np.int64)
         )

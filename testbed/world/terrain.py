@@ -7,6 +7,7 @@ numpy-only (trimesh is used by `testbed.world.obstacles` for meshes), so the dat
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ from testbed.world.terrain_file import (
 )
 
 GENERATED_FRACTION_MAX = 0.4  # most obstacle share random placement is asked for
+TERRAIN_CACHE_SIZE = 8  # generated worlds `cached_terrain` keeps per process
 
 
 @dataclass(frozen=True)
@@ -233,6 +235,38 @@ def generate_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
     mask = rasterize(obstacles, heights.shape, cfg.resolution)
     grid = GridMap(heights=heights, obstacles=mask, resolution=cfg.resolution, z_max=cfg.z_max)
     return Terrain(grid=grid, obstacles=tuple(obstacles), seed=seed)
+
+
+_CACHE: OrderedDict[tuple[TerrainConfig, int], Terrain] = OrderedDict()
+
+
+def cached_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
+    """Return `generate_terrain` ``(cfg, seed)``, kept for the last TERRAIN_CACHE_SIZE
+    generated worlds of this process (a study worker runs many trials on few terrains:
+    Table II's 324 trials share six). Generation is deterministic, so a hit is the same
+    world; its arrays are made read-only, so a caller that wrote to a shared world would
+    fail loudly instead of changing the next trial's. Worlds from files are read afresh.
+    """
+    if cfg.file is not None:
+        return generate_terrain(cfg, seed)
+    key = (cfg, int(seed))
+    try:
+        hit = _CACHE.get(key)
+    except TypeError:  # a field holding a list (built by hand, not through from_dict)
+        return generate_terrain(cfg, seed)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit
+    terrain = generate_terrain(cfg, seed)
+    for array in (terrain.grid.heights, terrain.grid.obstacles):
+        array.setflags(write=False)
+    for ob in terrain.obstacles:
+        for piece in ob.pieces:
+            piece.setflags(write=False)
+    _CACHE[key] = terrain
+    while len(_CACHE) > TERRAIN_CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return terrain
 
 
 def _terrain_from_file(cfg: TerrainConfig, seed: int) -> Terrain:

@@ -7,7 +7,7 @@ from scipy import ndimage
 from testbed.app.worlds import trial_config
 from testbed.core.config import ConfigError
 from testbed.world.obstacles import ObstacleConfig, rasterize
-from testbed.world.placement import _overlap, _poly_distance, place_obstacles
+from testbed.world.placement import _overlap, _poly_distance, place_obstacles, thicket_mask
 from testbed.world.terrain import TerrainConfig, generate_terrain
 
 GARDEN_KINDS = ("grove", "hedge", "plot", "bed", "bush", "trees")
@@ -172,3 +172,24 @@ def test_garden_rooms_preset_is_reachable_and_deterministic():
     assert a.obstacles.tobytes() == b.obstacles.tobytes()
     assert a.obstacles.mean() == pytest.approx(0.2, abs=0.01)
     assert _reachable_share(a.obstacles) > 0.97
+
+
+def test_thicket_patches_pack_the_obstacles_and_leave_meadows():
+    cfg = ObstacleConfig(
+        fraction=0.2, border=0.7, kinds=("bush", "trees"), join=0.5,
+        patches=0.3, patch_radius=1.5, clustered=0.85,
+    )
+    _, mask = _place(cfg, seed=3)
+    assert mask.mean() == pytest.approx(0.2, abs=0.005)
+    # The patch mask is place_obstacles' first draw from the generator.
+    patches = thicket_mask(cfg, mask.shape, 0.1, np.random.default_rng(3))
+    assert patches.mean() == pytest.approx(0.3, abs=0.01)
+    inside, outside = mask[patches].mean(), mask[~patches].mean()
+    assert inside > 3.0 * outside  # dense thickets, open meadows
+    # Without patches the same request spreads the obstacles evenly.
+    _, even = _place(dataclasses.replace(cfg, patches=0.0), seed=3)
+    assert even[patches].mean() < 1.5 * even[~patches].mean()
+    with pytest.raises(ConfigError, match="patches"):
+        ObstacleConfig(patches=0.9)
+    with pytest.raises(ConfigError, match="patch_radius"):
+        ObstacleConfig(patch_radius=0.1)

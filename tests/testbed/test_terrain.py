@@ -6,7 +6,12 @@ from scipy.spatial import ConvexHull
 
 from testbed.core.config import ConfigError, from_dict
 from testbed.world.obstacles import ObstacleConfig
-from testbed.world.terrain import TerrainConfig, diamond_square, generate_terrain
+from testbed.world.terrain import (
+    TerrainConfig,
+    cached_terrain,
+    diamond_square,
+    generate_terrain,
+)
 
 
 @pytest.mark.parametrize("size", [(15.0, 15.0), (30.0, 30.0), (45.0, 15.0)])
@@ -185,3 +190,18 @@ def test_rock_kinds_are_angular_convex_pieces(kind):
             pieces = MAKERS[kind](np.array([10.0, 10.0]), rng)
             mask = rasterize([Obstacle("outcrop", tuple(pieces), 0.0, 0.7)], (200, 200), 0.1)
             assert ndimage.label(mask, structure=np.ones((3, 3)))[1] == 1
+
+
+def test_cached_terrain_is_the_generated_world_shared_read_only():
+    cfg = TerrainConfig(size=(8.0, 8.0))
+    first = cached_terrain(cfg, 1)
+    fresh = generate_terrain(cfg, 1)
+    assert np.array_equal(first.grid.heights, fresh.grid.heights)
+    assert np.array_equal(first.grid.obstacles, fresh.grid.obstacles)
+    assert cached_terrain(cfg, 1) is first  # a study worker's next trial reuses it
+    assert cached_terrain(cfg, 2) is not first
+    with pytest.raises(ValueError, match="read-only"):
+        first.grid.heights[0, 0] = 1.0  # a trial that wrote to it would change the next
+    with pytest.raises(ValueError, match="read-only"):
+        first.obstacles[0].pieces[0][0, 0] = 0.0
+    assert first.obstacles[0].meshes() is first.obstacles[0].meshes()  # built once
