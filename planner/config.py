@@ -24,7 +24,7 @@ WEIGHT_PRESETS: dict[str, tuple[float, float, float]] = {
 
 Utility = Literal["paper", "visibility"]
 UTILITIES: tuple[str, ...] = get_args(Utility)
-Territory = Literal["none", "starts"]
+Territory = Literal["none", "starts", "budget"]
 TERRITORIES: tuple[str, ...] = get_args(Territory)
 PredictedObstacles = Literal["block", "occlude"]
 PREDICTED_OBSTACLES: tuple[str, ...] = get_args(PredictedObstacles)
@@ -95,11 +95,25 @@ class PlannerConfig:
     than its own by `territory_weight`, so robots that have not met yet do not sweep the same
     ground. Needs no radio; a robot alone, or one without the plan (the bridge), plans as
     with ``"none"``. ``"none"``: a robot knows of its teammates only through the
-    trajectories it received (the behaviour before session 6)."""
+    trajectories it received (the behaviour before session 6). ``"budget"``: the same
+    territories, but a robot whose own unobserved territory is smaller than what its
+    remaining energy could sweep (energy left / `distance_cost` x 2 x the sensing radius,
+    in m^2) raises the teammates' weight from `territory_weight` towards 1 in proportion
+    to the shortfall, so a robot set down in a small territory (random start layouts) does
+    not spend its budget on slivers of it while fresh ground lies next door."""
 
     territory_weight: float = 0.3
-    """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``);
-    in [0, 1]: 1 ignores territories, 0 never explores a teammate's."""
+    """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``
+    or ``"budget"``); in [0, 1]: 1 ignores territories, 0 never explores a teammate's."""
+
+    teammate_body: float = 0.0
+    """Radius in metres of the disc a LiDAR return from a teammate stands for in the local
+    controller (elastic band and bumper lane). A teammate's beams hit only its LiDAR puck
+    (0.06 m radius at beam height), not the 0.51 x 0.43 m body below the beams, so with 0
+    (the behaviour before session 12) a robot's lane can be clear while its wheel climbs the
+    teammate (14 of session 10's 16 roll-overs). With r > 0 each such return is replaced by
+    points on a circle of radius r around it; 0 to 1. Needs the simulator's per-beam hit
+    kind (`fourcnet run`, studies); the bridge's scans carry none and plan as with 0."""
 
     predicted_obstacles: PredictedObstacles = "block"
     """What an obstacle the predictor placed in unobserved space does. ``"block"``
@@ -236,6 +250,7 @@ class PlannerConfig:
         check_choice(n, "territory", self.territory, TERRITORIES)
         check_choice(n, "predicted_obstacles", self.predicted_obstacles, PREDICTED_OBSTACLES)
         check("territory_weight", 0.0, 1.0)
+        check("teammate_body", 0.0, 1.0)
         check("rate_offset", 0.0, 100.0)
         check("potential_weight", 0.0, 10.0)
         check("potential_radius", 0.0, 20.0, lo_open=True)

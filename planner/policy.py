@@ -35,6 +35,21 @@ _PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stu
 _GIVE_UP_RADIUS = 0.3  # m a robot must move from its anchor to reset the give-up timer
 
 
+_BODY_POINTS = 12  # points on the circle that stands for a teammate's body
+
+
+def teammate_points(hits_xy: np.ndarray, radius: float) -> np.ndarray:
+    """Return ``[J * 12, 2]`` world points: for each teammate return in `hits_xy` ``[J, 2]``
+    (metres), 12 points on the circle of `radius` m around it; the returns themselves
+    when `radius` is 0."""
+    hits = np.asarray(hits_xy, dtype=np.float64).reshape(-1, 2)
+    if radius <= 0.0 or hits.shape[0] == 0:
+        return hits
+    angles = np.linspace(0.0, 2.0 * math.pi, _BODY_POINTS, endpoint=False)
+    ring = radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    return (hits[:, None, :] + ring[None, :, :]).reshape(-1, 2)
+
+
 class ExplorationPolicy:
     """One robot's exploration policy: goal selection (Eq. 15-17) and elastic-band control."""
 
@@ -133,7 +148,7 @@ class ExplorationPolicy:
         start = (int(np.clip(start[0], 0, rows - 1)), int(np.clip(start[1], 0, cols - 1)))
         sweeping = cfg.utility == "visibility"
         field = cost_field(belief, start, cfg, energy_left)
-        sweep = sweep_gain(belief, cfg) if sweeping else None
+        sweep = sweep_gain(belief, cfg, energy_left) if sweeping else None
         frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
         skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
         candidates = evaluate_frontiers(
@@ -163,15 +178,29 @@ class ExplorationPolicy:
         return choice
 
     def control(
-        self, pose: tuple[float, float, float], obstacle_xy: np.ndarray, dt: float = 0.1
+        self,
+        pose: tuple[float, float, float],
+        obstacle_xy: np.ndarray,
+        dt: float = 0.1,
+        teammate_xy: np.ndarray | None = None,
     ) -> tuple[float, float]:
         """Return ``(v in m/s, omega in rad/s)`` toward the held goal; (0, 0) without one.
 
         `obstacle_xy` ``[M, 2]`` are the latest scan's obstacle points in the world frame;
-        `dt` is the control period in seconds (for the stuck timer). A goal approached by
-        less than 0.2 m within `stuck_timeout` is abandoned: it is remembered like a reached
-        goal so it is not chosen again, and the next planning cycle picks another.
+        `dt` is the control period in seconds (for the stuck timer). `teammate_xy` ``[J, 2]``
+        are the scan's returns from teammates, each standing for a body of radius
+        `teammate_body` (`teammate_points`); None when the scan does not say. A goal
+        approached by less than 0.2 m within `stuck_timeout` is abandoned: it is remembered
+        like a reached goal so it is not chosen again, and the next planning cycle picks
+        another.
         """
+        if teammate_xy is not None:
+            obstacle_xy = np.concatenate(
+                [
+                    np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2),
+                    teammate_points(teammate_xy, self.config.teammate_body),
+                ]
+            )
         if self._goal_xy is None or self._path_xy.shape[0] == 0:
             self._band_xy = np.zeros((0, 2))
             return 0.0, 0.0

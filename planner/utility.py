@@ -250,11 +250,14 @@ def information_gain(density: np.ndarray, goal: tuple[int, int], radius_cells: f
     return float(density[window][sub].sum() / area)
 
 
-def sweep_gain(belief: Belief, config: PlannerConfig) -> SweepGain:
+def sweep_gain(
+    belief: Belief, config: PlannerConfig, energy_left: float | None = None
+) -> SweepGain:
     """Return the `SweepGain` of `belief`: weights, occluders and the sensing radius.
 
     Weight of a cell = Eq. 16's integrand (unobserved x traversability x uncertainty), times
-    `teammate_weight` within `teammate_radius` of a received teammate trajectory point.
+    `teammate_weight` within `teammate_radius` of a received teammate trajectory point, times
+    the territory weight (`foreign_weight`) outside the robot's own territory.
     """
     radius = config.sensing_radius / belief.resolution
     weights = belief.info_density()
@@ -264,14 +267,43 @@ def sweep_gain(belief: Belief, config: PlannerConfig) -> SweepGain:
             reach = config.teammate_radius / belief.resolution
             covered = ndimage.binary_dilation(points, structure=disc_offsets_mask(reach))
             weights[covered] *= config.teammate_weight
-    if belief.territory is not None and config.territory == "starts":
-        weights[~np.asarray(belief.territory, dtype=bool)] *= config.territory_weight
+    if belief.territory is not None and config.territory != "none":
+        own = np.asarray(belief.territory, dtype=bool)
+        weights[~own] *= foreign_weight(weights, own, belief.resolution, config, energy_left)
     sweep = SweepGain(weights, belief.obstacles, radius, belief.resolution**2)
     if config.potential_weight > 0:
         sweep.potential = potential_map(
             weights, config.potential_radius / belief.resolution, belief.resolution**2
         )
     return sweep
+
+
+def foreign_weight(
+    weights: np.ndarray,
+    own: np.ndarray,
+    resolution: float,
+    config: PlannerConfig,
+    energy_left: float | None = None,
+) -> float:
+    """Return the weight of unobserved cells in teammates' territories.
+
+    ``territory = "starts"``: `territory_weight`. ``"budget"``: `territory_weight` while the
+    robot's own territory holds at least what its remaining energy can sweep, ``need =
+    energy_left / distance_cost * 2 * sensing_radius`` m^2 (its `weights` summed over `own`,
+    times the cell area); below that it rises linearly to 1 as the own value falls to 0.
+    Without an energy budget (`energy_left` None) the robot could sweep everything: 1.
+    """
+    base = float(config.territory_weight)
+    if config.territory != "budget":
+        return base
+    if energy_left is None:
+        return 1.0
+    need = max(0.0, float(energy_left)) / config.distance_cost * 2.0 * config.sensing_radius
+    if need <= 0.0:
+        return base
+    have = float(np.asarray(weights, dtype=np.float64)[own].sum()) * resolution**2
+    shortfall = max(0.0, 1.0 - have / need)
+    return base + (1.0 - base) * shortfall
 
 
 def potential_map(weights: np.ndarray, half_side_cells: float, cell_area: float) -> np.ndarray:
@@ -329,7 +361,7 @@ def evaluate_goal(
     d_norm = path.length_m / (belief.resolution * diagonal)
     if config.utility == "visibility":
         if sweep is None:
-            sweep = sweep_gain(belief, config)
+            sweep = sweep_gain(belief, config, energy_left)
         budget = math.inf if energy_left is None else float(energy_left)
         paid = cells[field.cost[cells[:, 0], cells[:, 1]] <= budget]
         if paid.shape[0] == 0:
@@ -394,7 +426,7 @@ def evaluate_frontiers(
     options.sort()
     density = None if sweeping else belief.info_density()
     if sweeping and sweep is None:
-        sweep = sweep_gain(belief, config)
+        sweep = sweep_gain(belief, config, energy_left)
     chosen = options[: config.max_candidates]
     if sweeping and config.deep_goals:
         chosen += [(0.0, 0, g, 0) for g in deep_goals(belief, field, allowed, config)]

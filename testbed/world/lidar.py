@@ -88,6 +88,13 @@ class ScanFrame:
         ok = np.isfinite(self.scan.ranges)
         return self.origin + self.directions[ok] * self.scan.ranges[ok, None]
 
+    def points_xy(self, kinds: tuple[int, ...]) -> np.ndarray:
+        """Return world ``[k, 2]`` points (x, y in m) of the returned beams whose `hit_kind`
+        is one of `kinds`, in beam order."""
+        keep = np.isin(self.hit_kind, kinds) & np.isfinite(self.scan.ranges)
+        pts = self.origin + self.directions[keep] * self.scan.ranges[keep, None]
+        return pts[:, :2]
+
 
 class LidarCaster:
     """Casts one robot's beams with ``mj_multiRay`` from its LiDAR site."""

@@ -217,3 +217,26 @@ def test_teammate_territory_is_weighted_down_only_when_asked():
     )
     with pytest.raises(ValueError, match="territory"):
         PlannerConfig(territory="voronoi")
+
+
+def test_budget_territory_opens_teammates_ground_once_the_own_is_too_small():
+    plain = _east_unknown()
+    own = np.zeros((60, 60), bool)
+    own[:30] = True  # the south half; its unobserved east quarter is 30 x 30 cells = 9 m^2
+    told = Belief(plain.image, plain.observed, RES, territory=own)
+    north = np.array([[50, 29]])
+    cfg = PlannerConfig(
+        utility="visibility", sensor_range=1.5, territory="budget", territory_weight=0.25
+    )
+    full = sweep_gain(plain, cfg).gain(north)
+    # 1 energy sweeps 1 m x 3 m = 3 m^2 < 9 m^2 of its own: teammates' ground keeps 0.25.
+    assert sweep_gain(told, cfg, energy_left=1.0).gain(north) == pytest.approx(0.25 * full)
+    # 6 energy could sweep 18 m^2, twice its own: the weight is halfway from 0.25 to 1.
+    assert sweep_gain(told, cfg, energy_left=6.0).gain(north) == pytest.approx(0.625 * full)
+    # Without a budget the robot could sweep everything.
+    assert sweep_gain(told, cfg).gain(north) == pytest.approx(full)
+    # "starts" ignores the budget.
+    starts = PlannerConfig(
+        utility="visibility", sensor_range=1.5, territory="starts", territory_weight=0.25
+    )
+    assert sweep_gain(told, starts, energy_left=6.0).gain(north) == pytest.approx(0.25 * full)

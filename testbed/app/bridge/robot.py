@@ -112,9 +112,7 @@ def beam_angles(scan: Any, configured: np.ndarray) -> np.ndarray:
 
 def obstacle_points(frame: ScanFrame) -> np.ndarray:
     """Return world ``[k, 2]`` points of the beams that hit obstacles or robots."""
-    keep = np.isin(frame.hit_kind, (HIT_OBSTACLE, HIT_ROBOT)) & np.isfinite(frame.scan.ranges)
-    pts = frame.origin + frame.directions[keep] * frame.scan.ranges[keep, None]
-    return pts[:, :2]
+    return frame.points_xy((HIT_OBSTACLE, HIT_ROBOT))
 
 
 # ----------------------------------------------------------------------------- the stack
