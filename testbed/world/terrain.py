@@ -269,6 +269,11 @@ def cached_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
     return terrain
 
 
+def clear_terrain_cache() -> None:
+    """Forget every world `cached_terrain` kept (benchmarks time cold set-ups with it)."""
+    _CACHE.clear()
+
+
 def _terrain_from_file(cfg: TerrainConfig, seed: int) -> Terrain:
     """Return the Terrain of ``cfg.file``: its heights, its mask extruded as box prisms."""
     assert cfg.file is not None
