@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from itertools import cycle, islice
 from pathlib import Path
 from tempfile import TemporaryDirectory
 
@@ -52,16 +53,15 @@ def main() -> None:
     with TemporaryDirectory() as tmp:
         out = Path(tmp)
         for size in (float(s) for s in args.sizes.split(",")):
-            clear_terrain_cache()
             cfg = trial_config({"world": args.world, "terrain": {"size": [size, size]}})
             t0 = time.perf_counter()
-            generate_terrain(cfg.terrain, args.seed)
+            generate_terrain(cfg.terrain, args.seed)  # uncached: the generation alone
             gen = time.perf_counter() - t0
             clear_terrain_cache()
             cold = _setup(args.world, size, args.seed, "npe", "opposite", out)
             warm = min(
                 _setup(args.world, size, args.seed, p, lay, out)
-                for p, lay in (WARM * args.repeats)[: max(1, args.repeats)]
+                for p, lay in islice(cycle(WARM), max(1, args.repeats))
             )
             report[f"{size:g}"] = {
                 "terrain_generation_s": gen,
@@ -71,8 +71,7 @@ def main() -> None:
             }
             print(f"{size:>5g} {gen:>10.2f} {cold:>8.2f} {warm:>8.2f} {cold / warm:>6.2f}")
     path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(path, report)
+    write_json_atomic(path, report)  # makes the folder
     print(f"wrote {path}")
 
 

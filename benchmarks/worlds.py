@@ -162,8 +162,7 @@ def main() -> None:
                 f"{min(r['layouts_ok'] for r in rows):4d}/{len(LAYOUTS)}"
             )
     out = Path(ns.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out, results)
+    write_json_atomic(out, results)  # makes the folder
     print(f"wrote {out}")
 
 

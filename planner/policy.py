@@ -194,6 +194,9 @@ class ExplorationPolicy:
         like a reached goal so it is not chosen again, and the next planning cycle picks
         another.
         """
+        if self._goal_xy is None or self._path_xy.shape[0] == 0:
+            self._band_xy = np.zeros((0, 2))
+            return 0.0, 0.0
         if teammate_xy is not None:
             obstacle_xy = np.concatenate(
                 [
@@ -201,9 +204,6 @@ class ExplorationPolicy:
                     teammate_points(teammate_xy, self.config.teammate_body),
                 ]
             )
-        if self._goal_xy is None or self._path_xy.shape[0] == 0:
-            self._band_xy = np.zeros((0, 2))
-            return 0.0, 0.0
         robot_xy = np.asarray(pose[:2], dtype=np.float64)
         if self._held_in_place(robot_xy, dt):
             self._gave_up = True

@@ -79,15 +79,13 @@ def place_obstacles(
                 # Within tolerance below the target: stop once the last gap is hard to fill.
                 if over >= SETTLE_TRIES or misses >= SETTLE_TRIES:
                     break
-            if misses >= cfg.attempts or placer.free.size == placer.ring.size == 0:
+            if misses >= cfg.attempts or placer.exhausted:
                 if last:
                     raise _shortfall(cfg, extent, placer)
                 break
             misses += 1
             kind = kinds[int(rng.integers(len(kinds)))] if len(kinds) > 1 else kinds[0]
-            # Joins grow the obstacles once no cell is left that is clear of all of them.
-            join = placer.ring.size > 0 and (placer.free.size == 0 or rng.uniform() < cfg.join)
-            cand = placer.candidate(kind, rng, join)
+            cand = placer.draw(kind, rng)
             if cand is None:
                 continue
             if placer.covered + cand.new > target + tol and (not last or over < OVERSHOOT_TRIES):
@@ -119,12 +117,10 @@ def _fill_patches(
     probs = probs / probs.sum()
     misses = 0
     while placer.covered < goal and misses < min(cfg.attempts, PATCH_TRIES):
-        if placer.free.size == placer.ring.size == 0:
+        if placer.exhausted:
             break
         misses += 1
-        kind = cfg.kinds[int(rng.choice(len(cfg.kinds), p=probs))]
-        join = placer.ring.size > 0 and (placer.free.size == 0 or rng.uniform() < cfg.join)
-        cand = placer.candidate(kind, rng, join)
+        cand = placer.draw(cfg.kinds[int(rng.choice(len(cfg.kinds), p=probs))], rng)
         if cand is not None and placer.accept(cand):
             misses = 0
 
@@ -214,6 +210,17 @@ class _Placer:
             if self.cfg.join > 0
             else np.zeros(0, dtype=np.int64)
         )
+
+    @property
+    def exhausted(self) -> bool:
+        """Return whether no cell is left to draw a reference point from (gapped or joined)."""
+        return self.free.size == self.ring.size == 0
+
+    def draw(self, kind: str, rng: np.random.Generator) -> _Candidate | None:
+        """Return `candidate` of `kind`, joined with probability `join` (always once no
+        cell is left that is clear of all obstacles: joins then grow them), else gapped."""
+        join = self.ring.size > 0 and (self.free.size == 0 or rng.uniform() < self.cfg.join)
+        return self.candidate(kind, rng, join)
 
     def candidate(self, kind: str, rng: np.random.Generator, join: bool) -> _Candidate | None:
         """Return a draw that passed the border and raster checks, or None if refused."""
