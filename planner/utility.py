@@ -37,6 +37,7 @@ from planner.visibility import SweepGain, viewpoints
 from testbed.core.grid import (
     GridPath,
     costs_from,
+    dilate_disc,
     disc_offsets_mask,
     disc_window,
     grid_path,
@@ -265,7 +266,7 @@ def sweep_gain(
         points = np.asarray(belief.trajectories) > 0
         if points.any():
             reach = config.teammate_radius / belief.resolution
-            covered = ndimage.binary_dilation(points, structure=disc_offsets_mask(reach))
+            covered = dilate_disc(points, reach)
             weights[covered] *= config.teammate_weight
     if belief.territory is not None and config.territory != "none":
         own = np.asarray(belief.territory, dtype=bool)

@@ -56,7 +56,30 @@ def inflate_obstacles(obstacles: np.ndarray, radius_cells: float) -> np.ndarray:
     obstacles = np.asarray(obstacles, dtype=bool)
     if radius_cells <= 0 or not obstacles.any():
         return obstacles.copy()
-    return ndimage.binary_dilation(obstacles, structure=disc_offsets_mask(radius_cells))
+    return dilate_disc(obstacles, radius_cells)
+
+
+# Above this disc radius (cells) a distance transform is cheaper than scipy's dilation, whose
+# cost grows with the disc's area (a 3 m disc at 0.1 m on 300 x 300 cells: 136 ms vs ~10 ms).
+_EDT_RADIUS = 4.0
+
+
+def dilate_disc(mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Return bool: cells within `radius_cells` (cell-centre distance) of a True cell of `mask`.
+
+    Exactly ``binary_dilation(mask, disc_offsets_mask(radius_cells))`` (cells beyond the grid
+    count False). Large discs go through the Euclidean distance transform: the nearest True
+    cell's squared offset is an integer, compared with the disc's own criterion.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if radius_cells < 0 or not mask.any():
+        return np.zeros_like(mask) if radius_cells >= 0 else mask.copy()
+    if radius_cells < _EDT_RADIUS:
+        return ndimage.binary_dilation(mask, structure=disc_offsets_mask(radius_cells))
+    _, (ri, ci) = ndimage.distance_transform_edt(~mask, return_indices=True)
+    rows, cols = np.indices(mask.shape)
+    d2 = (ri - rows) ** 2 + (ci - cols) ** 2
+    return d2 <= radius_cells**2 + 1e-9
 
 
 def disc_offsets_mask(radius_cells: float) -> np.ndarray:

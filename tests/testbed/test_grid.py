@@ -14,6 +14,8 @@ from testbed.core.grid import (
     GridPath,
     astar,
     costs_from,
+    dilate_disc,
+    disc_offsets_mask,
     disc_window,
     grid_path,
     inflate_obstacles,
@@ -209,6 +211,20 @@ def test_inflate_obstacles_matches_brute_force_disc():
     single = np.zeros((11, 11), dtype=bool)
     single[5, 5] = True
     assert inflate_obstacles(single, 2.5).sum() == 21  # 1 + 4 + 4 + 4 + 8 cells within 2.5
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_dilate_disc_equals_scipy_dilation_for_large_discs(seed):
+    # Radii from 4 cells up take the distance-transform path: the result must be the disc
+    # dilation cell for cell, at the grid's edges and on the disc's boundary (r**2 integer).
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(n) for n in rng.integers(5, 70, size=2))
+    mask = rng.random(shape) < (0.002, 0.02, 0.2, 0.6)[seed]
+    mask[0, -1] = True  # a corner cell: the disc is clipped by two edges
+    for radius in (3.9, 4.0, 5.0, math.sqrt(50.0), 12.5, 30.0):
+        want = ndimage.binary_dilation(mask, structure=disc_offsets_mask(radius))
+        assert (dilate_disc(mask, radius) == want).all(), (shape, radius)
+    assert not dilate_disc(np.zeros(shape, dtype=bool), 30.0).any()
 
 
 def test_disc_window_clips_to_the_grid():
