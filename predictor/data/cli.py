@@ -32,8 +32,8 @@ class GenerateArgs:
     preset: PresetName = DEFAULT_PRESET
     """Preset whose dataset (D_MT) to generate (predictor.presets)."""
     family: str = "sparse"
-    """World generator family of the terrains: sparse (the preset's own), garden or rocky
-    (predictor.data.families)."""
+    """World generator family of the terrains: sparse (the preset's own), garden, rocky, or
+    mixed (generator parameters drawn per map) (predictor.data.families)."""
     count: int | None = None
     """Samples to write (None: the preset's count)."""
     seed: int = 0

@@ -30,11 +30,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from predictor.data.families import family_terrain
 from predictor.data.presets import DataPreset
 from predictor.data.visibility import RayTable, observe_along, ray_table
 from testbed.core.grid import astar, inflate_obstacles
 from testbed.world.comms import thin
-from testbed.world.terrain import Terrain, generate_terrain
+from testbed.world.terrain import Terrain
 
 MAX_LEGS = 1000  # A* legs an exploring robot may drive before giving up on its target
 GOAL_CANDIDATES = 8  # random unobserved cells of which the nearest becomes the next goal
@@ -57,7 +58,7 @@ class MapContext:
 
 def map_context(preset: DataPreset, terrain_seed: int) -> MapContext:
     """Return the shared per-terrain state for `preset` and the terrain seed."""
-    terrain = generate_terrain(preset.terrain_config(), terrain_seed)
+    terrain = family_terrain(preset, terrain_seed)
     grid = terrain.grid
     truth = np.rint(255.0 * grid.image()).astype(np.uint8)
     blocked = inflate_obstacles(grid.obstacles, preset.robot_radius / preset.resolution)

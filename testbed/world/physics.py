@@ -35,6 +35,14 @@ ARENA_MB_BASE = 16
 ARENA_MB_PER_ROBOT = 3
 
 
+
+def tilt_of(wxyz: np.ndarray) -> float:
+    """Return the tilt in radians of a body with orientation quaternion `wxyz` (w, x, y, z):
+    the angle between its up axis and the world's (0 upright, pi upside down)."""
+    _, x, y, _ = (float(q) for q in wxyz)
+    up_z = 1.0 - 2.0 * (x * x + y * y)
+    return float(np.arccos(np.clip(up_z, -1.0, 1.0)))
+
 class PhysicsDivergence(RunFailed, RuntimeError):
     """The simulation produced a MuJoCo warning or a non-finite state; the trial is invalid."""
 
@@ -282,9 +290,7 @@ class World:
     def tilt(self, i: int) -> float:
         """Return robot ``i``'s tilt in radians: the angle between its body's up axis and the
         world's (0 upright, pi upside down)."""
-        _, x, y, _ = self.data.xquat[self._base[i]]
-        up_z = 1.0 - 2.0 * (x * x + y * y)
-        return float(np.arccos(np.clip(up_z, -1.0, 1.0)))
+        return tilt_of(self.data.xquat[self._base[i]])
 
     def set_command(self, i: int, v: float, omega: float) -> None:
         """Command robot ``i`` with forward speed ``v`` m/s and yaw rate ``omega`` rad/s."""

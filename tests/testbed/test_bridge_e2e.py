@@ -149,6 +149,11 @@ def _check_common(summary: dict[str, Any], stacks: list[dict[str, Any]]) -> None
         # testbed's mapper built in the server from the same scans.
         assert s["scans"] == TICKS + 1 and s["scans_without_pose"] == 0
         assert s["coverage"] == pytest.approx(r["coverage"], abs=1e-9)
+        # A robot that rolled over stops mapping in both (its LiDAR no longer scans the plane).
+        if r["tipped_at"] is None:
+            assert s["tipped_at"] is None
+        else:
+            assert s["tipped_at"] == pytest.approx(r["tipped_at"], abs=1e-6)
 
 
 def test_lockstep_reproduces_the_in_process_trial(in_process: dict, tmp_path: Path) -> None:

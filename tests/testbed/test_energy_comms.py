@@ -6,6 +6,7 @@ from testbed.core.config import ConfigError
 from testbed.core.maps import GridMap
 from testbed.world.comms import Comms, CommsConfig, rasterize_points, thin
 from testbed.world.energy import EnergyConfig, EnergyMeter
+from testbed.world.physics import tilt_of
 from testbed.world.sim import SimConfig, TeamSim
 
 from .helpers import hand_terrain, hill
@@ -135,3 +136,13 @@ def test_a_robot_that_rolls_over_is_stopped_and_its_map_frozen():
     assert not sim.active()[0]
     with pytest.raises(ConfigError, match="tip_angle"):
         SimConfig(tip_angle=0.1)
+
+
+def test_tilt_of_a_quaternion_is_the_up_axis_angle():
+    # The bridge's robot stack judges roll-over from odom with the same function the world
+    # uses, so a stack freezes its map exactly when the testbed's mapper does.
+    assert tilt_of(np.array([1.0, 0.0, 0.0, 0.0])) == 0.0
+    assert tilt_of(np.array([0.0, 1.0, 0.0, 0.0])) == pytest.approx(np.pi)  # on its back
+    half = np.sqrt(0.5)
+    assert tilt_of(np.array([half, 0.0, half, 0.0])) == pytest.approx(np.pi / 2)  # on its nose
+    assert tilt_of(np.array([half, 0.0, 0.0, half])) == pytest.approx(0.0, abs=1e-12)  # yaw only

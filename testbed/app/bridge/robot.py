@@ -35,6 +35,7 @@ from testbed.app.bridge.transport import Context, NetConfig, Node, Received
 from testbed.core.config import ConfigError, from_dict, merge
 from testbed.world.comms import rasterize_points
 from testbed.world.lidar import HIT_NONE, HIT_OBSTACLE, HIT_ROBOT, LaserScan, ScanFrame
+from testbed.world.physics import tilt_of
 
 log = logging.getLogger("fourcnet.bridge")
 
@@ -142,6 +143,7 @@ class RobotStack:
             "scans": 0,
             "scans_skipped": 0,
             "scans_without_pose": 0,
+            "tipped_at": None,  # sim seconds after the start at which the body rolled over
             "trajectory_messages": 0,
             "points_received": 0,
             "plans": 0,
@@ -290,8 +292,13 @@ class RobotStack:
                 frame = self._frame(msg, stamp)
                 if frame is None:
                     continue
-                self.map.integrate(frame, self.map_rng)
                 self.stats["scans"] += 1
+                if self.stats["tipped_at"] is None and self._tilt(stamp) > self.cfg.sim.tip_angle:
+                    # As the testbed's own mapper does: a rolled-over robot's LiDAR no longer
+                    # scans the plane it maps, so its map stays as it was when it fell.
+                    self.stats["tipped_at"] = (stamp - self.t0_ns) * 1e-9
+                if self.stats["tipped_at"] is None:
+                    self.map.integrate(frame, self.map_rng)
                 if not self._scans.empty():  # behind: map every scan, answer only the newest
                     self.stats["scans_skipped"] += 1
                     continue
@@ -322,6 +329,10 @@ class RobotStack:
     def _odom_at(self, stamp: int) -> Any:
         with self._pose_arrived:
             return self._odom.get(stamp)
+
+    def _tilt(self, stamp: int) -> float:
+        """Return the body's tilt (rad) in the odom of ``stamp`` (it arrived: see `_frame`)."""
+        return tilt_of(messages.quat_wxyz(self._odom_at(stamp).pose.pose.orientation))
 
     def _energy_at(self, stamp: int) -> float | None:
         """Return the budget left at ``stamp`` (battery charge), waiting a moment for it."""

@@ -435,6 +435,12 @@ class BridgeServer:
                     "energy_used": e.used,
                     "energy_budget": e.budget,
                     "distance": e.distance,
+                    # Sim seconds after the start at which the robot rolled over (None: never).
+                    "tipped_at": (
+                        float(sim.tipped_at[i] - self._start_time)
+                        if np.isfinite(sim.tipped_at[i])
+                        else None
+                    ),
                     "commands": link.commands,
                     "watchdog_stops": link.watchdog_stops,
                     "watchdog_gaps": link.stop_gaps,

@@ -11,7 +11,8 @@ import pytest
 
 from predictor.data import MapDataset
 from predictor.data.cli import main
-from predictor.data.families import FAMILIES, with_family
+from predictor.data import families
+from predictor.data.families import FAMILIES, family_terrain, terrain_config, with_family
 from predictor.presets import get_preset
 from testbed.app.worlds import trial_config
 from testbed.core.config import ConfigError, to_dict
@@ -52,3 +53,28 @@ def test_cli_generates_a_family_and_names_a_bad_one(
         main(["generate", "--family", "jungle", "--count", "8", "--out", str(tmp_path / "j")],
              "fourcnet data")
     assert not (tmp_path / "j").exists()
+
+
+def test_mixed_draws_parameters_per_map_from_its_seed(monkeypatch: pytest.MonkeyPatch) -> None:
+    mixed = with_family(get_preset("small").data, "mixed")
+    configs = [terrain_config(mixed, seed) for seed in range(12)]
+    assert terrain_config(mixed, 5) == configs[5]  # map k is the same world in any dataset
+    assert len({c.roughness for c in configs}) == 12  # every map its own parameters
+    assert len({c.obstacles.kinds for c in configs}) > 3
+    for c in configs:
+        lo, hi = families.MIXED["fraction"]
+        assert lo <= c.obstacles.fraction <= hi and c.obstacles.kinds[-1] == "bush"
+        assert not {"rock", "outcrop"} & set(c.obstacles.kinds)  # rocky stays held out
+    assert 0 < sum(c.obstacles.patches > 0 for c in configs) < 12
+    # The generated map honours its own draw (placement reaches the drawn fraction).
+    grid = family_terrain(mixed, 5).grid
+    assert abs(grid.obstacles.mean() - configs[5].obstacles.fraction) < 0.02
+    # A fixed family ignores the seed.
+    small = get_preset("small").data
+    assert terrain_config(small, 1) == terrain_config(small, 2) == small.terrain_config()
+    # A density no draw can place is an error naming the family and the seed.
+    monkeypatch.setattr(families, "MIXED", {**families.MIXED, "fraction": (0.6, 0.6),
+                                            "join": (0.0, 0.0)})
+    monkeypatch.setattr(families, "MIXED_TRIES", 2)
+    with pytest.raises(ConfigError, match="family 'mixed', terrain seed 3: no parameter draw of 2"):
+        family_terrain(mixed, 3)
