@@ -4,7 +4,8 @@ Both utilities are timed: ``paper`` (Eq. 15-17) and ``visibility`` (LiDAR ray ca
 each candidate path, with a 1.5 m sensing range as in the trials).
 
 Synthetic worlds: smooth seeded heights (Gaussian-filtered noise, a Diamond-square stand-in),
-blob obstacles and a partially observed mask (sensor discs along a random walk). Sizes are
+blob obstacles, a partially observed mask (sensor discs along a random walk) and a received
+teammate trajectory (points along a second walk). Sizes are
 150 x 150 (15 x 15 m at 0.1 m), 224 x 224 (the paper's 15 x 15 m predictor grid) and
 450 x 450 (30 x 30 m at the same cell size as 224). A* alone is compared with a pure-Python
 heapq A* on the same Eq. 1 edge costs (the slow twin, as in the tests).
@@ -71,7 +72,16 @@ def synthetic_world(n: int, resolution: float, seed: int) -> tuple[Belief, tuple
     confidence = ndimage.gaussian_filter(rng.random((n, n)), sigma=0.5 / resolution)
     confidence = (confidence - confidence.min()) / max(float(np.ptp(confidence)), 1e-12)
     image = heights_to_image(heights, obstacles)
-    return Belief(image, observed, resolution, confidence=confidence), start
+    # A teammate's received trajectory: points every 0.1 m along a walk through the world
+    # (the visibility utility discounts the ground within teammate_radius of them).
+    trajectories = np.zeros((n, n), dtype=np.float32)
+    point = np.array([0.25, 0.75]) * size_m
+    for _ in range(int(20.0 * size_m)):
+        r, c = (point / resolution).astype(int)[::-1]
+        trajectories[min(r, n - 1), min(c, n - 1)] = 1.0
+        point = np.clip(point + rng.normal(0.0, 0.1, size=2) + [0.07, -0.03], 0.0, size_m - 1e-6)
+    belief = Belief(image, observed, resolution, confidence=confidence, trajectories=trajectories)
+    return belief, start
 
 
 def reference_astar(
