@@ -167,7 +167,12 @@ class CostField:
 
     def path_to(self, goal: tuple[int, int]) -> np.ndarray | None:
         """Return int ``[N, 2]`` cells start..goal, or None if the goal is unreached."""
-        return _path_to(self.pred, goal)
+        return _path_to(self.pred, goal, self._pred_list)
+
+    @cached_property
+    def _pred_list(self) -> list[int]:
+        """`pred` as a flat Python list, made on the first path walked (see `path_to`)."""
+        return self.pred.ravel().tolist()
 
 
 @dataclass(frozen=True)
@@ -357,7 +362,7 @@ def evaluate_goal(
     )
     rows, cols = belief.shape
     diagonal = math.hypot(rows, cols)
-    trav = float(np.asarray(belief.heights, dtype=np.float64)[cells[:, 0], cells[:, 1]].sum())
+    trav = float(belief.heights[cells[:, 0], cells[:, 1]].astype(np.float64).sum())
     t_norm = trav / (belief.z_max * diagonal)
     d_norm = path.length_m / (belief.resolution * diagonal)
     if config.utility == "visibility":

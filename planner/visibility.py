@@ -54,6 +54,20 @@ def ray_table(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
     return targets, table
 
 
+@lru_cache(maxsize=32)
+def _flat_table(radius_cells: float, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Return `ray_table`'s offsets flattened for a grid of `cols` columns.
+
+    ``(target rows int[K], flat targets int[K], flat lines int[K, L], r)``: ``row * cols +
+    col`` of each offset, so one gather on the raveled grid tests every line; `r` is the
+    disc's reach in cells.
+    """
+    targets, lines = ray_table(radius_cells)
+    flat_targets = targets[:, 0] * cols + targets[:, 1]
+    flat_lines = lines[..., 0] * cols + lines[..., 1]
+    return targets[:, 0].copy(), flat_targets, flat_lines, int(math.floor(radius_cells))
+
+
 def visible(
     occluders: np.ndarray, view: tuple[int, int], radius_cells: float, candidates: np.ndarray
 ) -> np.ndarray:
@@ -64,21 +78,23 @@ def visible(
     those within `radius_cells` of `view` are tested.
     """
     rows, cols = occluders.shape
-    targets, lines = ray_table(float(radius_cells))
+    target_rows, flat_targets, flat_lines, r = _flat_table(float(radius_cells), cols)
     r0, c0 = int(view[0]), int(view[1])
-    tr = targets[:, 0] + r0
-    tc = targets[:, 1] + c0
-    inb = (tr >= 0) & (tr < rows) & (tc >= 0) & (tc < cols)
-    keep = np.flatnonzero(inb)
-    keep = keep[candidates[tr[keep], tc[keep]]]
+    base = r0 * cols + c0
+    cand = np.ravel(candidates)
+    if r <= r0 < rows - r and r <= c0 < cols - r:  # the whole disc lies inside the grid
+        keep = np.flatnonzero(cand[base + flat_targets])
+    else:
+        targets, _ = ray_table(float(radius_cells))
+        tr = target_rows + r0
+        tc = targets[:, 1] + c0
+        inb = np.flatnonzero((tr >= 0) & (tr < rows) & (tc >= 0) & (tc < cols))
+        keep = inb[cand[base + flat_targets[inb]]]
     if keep.size == 0:
         return np.zeros(0, dtype=np.int64)
     # A line between two in-bounds cells stays in bounds (the grid is convex).
-    lr = lines[keep, :, 0] + r0
-    lc = lines[keep, :, 1] + c0
-    blocked = occluders[lr, lc].any(axis=1)
-    seen = keep[~blocked]
-    return tr[seen] * cols + tc[seen]
+    blocked = np.ravel(occluders)[base + flat_lines[keep]].any(axis=1)
+    return base + flat_targets[keep[~blocked]]
 
 
 def visible_reference(
@@ -115,11 +131,18 @@ def viewpoints(cells: np.ndarray, step_cells: float) -> np.ndarray:
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if cells.shape[0] <= 1:
         return cells
-    seg = np.hypot(*np.diff(cells, axis=0).T)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    step = cells[1:] - cells[:-1]
+    arc = np.empty(cells.shape[0])
+    arc[0] = 0.0
+    np.cumsum(np.hypot(step[:, 0], step[:, 1]), out=arc[1:])
     marks = np.arange(0.0, arc[-1], step_cells)
-    idx = np.unique(np.concatenate([np.searchsorted(arc, marks), [cells.shape[0] - 1]]))
-    return cells[np.clip(idx, 0, cells.shape[0] - 1)]
+    # Marks lie below arc[-1], so their indices are sorted and below the last cell's: the
+    # sorted unique indices are the first of each run, then the last cell.
+    idx = np.append(np.searchsorted(arc, marks), cells.shape[0] - 1)
+    first = np.empty(idx.shape[0], dtype=bool)
+    first[0] = True
+    np.not_equal(idx[1:], idx[:-1], out=first[1:])
+    return cells[idx[first]]
 
 
 class SweepGain:

@@ -194,16 +194,21 @@ def costs_from(
     return dist.reshape(shape), parent.reshape(shape)
 
 
-def path_to(pred: np.ndarray, goal: tuple[int, int]) -> np.ndarray | None:
+def path_to(
+    pred: np.ndarray, goal: tuple[int, int], flat: list[int] | None = None
+) -> np.ndarray | None:
     """Return int ``[N, 2]`` cells from the source to `goal` through `pred`, or None if unreached.
 
     `pred` is the predecessor grid of `costs_from`; a goal equal to the source gives one cell.
+    `flat` may hold ``pred.ravel().tolist()``, made once by a caller that walks many paths on
+    the same grid (a Python list walks faster than array scalars).
     """
     rows, cols = pred.shape
     g = (int(goal[0]), int(goal[1]))
     if not (0 <= g[0] < rows and 0 <= g[1] < cols):
         return None
-    flat = pred.ravel()
+    if flat is None:
+        flat = pred.ravel()
     node = g[0] * cols + g[1]
     if flat[node] < 0:
         return None
@@ -211,7 +216,7 @@ def path_to(pred: np.ndarray, goal: tuple[int, int]) -> np.ndarray | None:
     while flat[node] != node:
         node = int(flat[node])
         chain.append(node)
-        if len(chain) > flat.size:
+        if len(chain) > pred.size:
             raise ValueError("path_to: predecessor array contains a cycle")
     idx = np.asarray(chain[::-1], dtype=np.int64)
     return np.stack([idx // cols, idx % cols], axis=1)
@@ -228,7 +233,7 @@ def grid_path(
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     steps = np.diff(cells, axis=0)
     length = float(np.hypot(steps[:, 0], steps[:, 1]).sum() * resolution)
-    h = np.asarray(heights, dtype=np.float64)[cells[:, 0], cells[:, 1]]
+    h = np.asarray(heights)[cells[:, 0], cells[:, 1]].astype(np.float64)
     climb = float(np.maximum(0.0, np.diff(h)).sum())
     return GridPath(cells, length, distance_cost * length + climb_cost * climb, climb)
 

@@ -25,12 +25,15 @@ CFG = PlannerConfig(utility="visibility", sensor_range=1.5, robot_radius=0.0)
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_fast_visibility_matches_the_line_marching_twin(seed):
+    # Inside the grid and with the disc cut by one or two edges (a non-square grid, so rows
+    # and columns are not confused in the flat offsets).
     rng = np.random.default_rng(seed)
-    occ = rng.random((40, 40)) < 0.12
-    view = (20, 20)
-    occ[view] = False
-    fast = np.sort(visible(occ, view, 15.0, np.ones_like(occ)))
-    assert np.array_equal(fast, visible_reference(occ, view, 15.0))
+    occ = rng.random((40, 33)) < 0.12
+    for view in ((20, 16), (2, 3), (39, 0), (5, 32), (20, 31)):
+        grid = occ.copy()
+        grid[view] = False
+        fast = np.sort(visible(grid, view, 15.0, np.ones_like(grid)))
+        assert np.array_equal(fast, visible_reference(grid, view, 15.0)), view
 
 
 def test_ray_table_covers_the_disc_and_lines_stay_inside_it():

@@ -9,9 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from predictor.data import MapDataset
+from predictor.data import MapDataset, families
 from predictor.data.cli import main
-from predictor.data import families
 from predictor.data.families import FAMILIES, family_terrain, terrain_config, with_family
 from predictor.presets import get_preset
 from testbed.app.worlds import trial_config
