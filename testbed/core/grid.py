@@ -71,9 +71,11 @@ def dilate_disc(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     count False). Large discs go through the Euclidean distance transform: the nearest True
     cell's squared offset is an integer, compared with the disc's own criterion.
     """
+    if not radius_cells >= 0:
+        raise ValueError(f"dilate_disc: radius_cells = {radius_cells!r}; give a radius >= 0")
     mask = np.asarray(mask, dtype=bool)
-    if radius_cells < 0 or not mask.any():
-        return np.zeros_like(mask) if radius_cells >= 0 else mask.copy()
+    if not mask.any():
+        return np.zeros_like(mask)
     if radius_cells < _EDT_RADIUS:
         return ndimage.binary_dilation(mask, structure=disc_offsets_mask(radius_cells))
     _, (ri, ci) = ndimage.distance_transform_edt(~mask, return_indices=True)

@@ -225,6 +225,8 @@ def test_dilate_disc_equals_scipy_dilation_for_large_discs(seed):
         want = ndimage.binary_dilation(mask, structure=disc_offsets_mask(radius))
         assert (dilate_disc(mask, radius) == want).all(), (shape, radius)
     assert not dilate_disc(np.zeros(shape, dtype=bool), 30.0).any()
+    with pytest.raises(ValueError, match="radius_cells = -1.0; give a radius >= 0"):
+        dilate_disc(mask, -1.0)
 
 
 def test_disc_window_clips_to_the_grid():
