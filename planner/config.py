@@ -139,6 +139,14 @@ class PlannerConfig:
     """Half-side in metres of the square around a goal whose unobserved value is its
     potential (`potential_weight`); > 0 and <= 20."""
 
+    sliver_weight: float = 0.0
+    """Visibility utility: unobserved cells count ``1 + sliver_weight * enclosed`` times their
+    weight, where `enclosed` is the share of known ground (observed or obstacle; beyond the
+    map counts as known) in the square of half-side `sensing_radius` around them. It is the
+    opposite of `potential_weight`: a robot finishes the slivers of unseen ground it passes
+    (cheap now, a detour over seen ground later) before opening fresh areas. 0 = off (the
+    default); in [0, 10]."""
+
     goal_spacing: float = 1.0
     """Spacing in metres of the goals a frontier cluster offers under the visibility utility
     (one per bucket of this size along the frontier; the paper utility uses one goal per
@@ -254,6 +262,7 @@ class PlannerConfig:
         check("rate_offset", 0.0, 100.0)
         check("potential_weight", 0.0, 10.0)
         check("potential_radius", 0.0, 20.0, lo_open=True)
+        check("sliver_weight", 0.0, 10.0)
         check("goal_spacing", 0.0, 20.0, lo_open=True)
         check_int("deep_rings", 1, 20)
         check("info_radius", 0.0, 10.0, lo_open=True)

@@ -273,6 +273,8 @@ def sweep_gain(
             reach = config.teammate_radius / belief.resolution
             covered = dilate_disc(points, reach)
             weights[covered] *= config.teammate_weight
+    if config.sliver_weight > 0:
+        weights *= 1.0 + config.sliver_weight * enclosure(belief, config.sensing_radius)
     if belief.territory is not None and config.territory != "none":
         own = np.asarray(belief.territory, dtype=bool)
         weights[~own] *= foreign_weight(weights, own, belief.resolution, config, energy_left)
@@ -282,6 +284,15 @@ def sweep_gain(
             weights, config.potential_radius / belief.resolution, belief.resolution**2
         )
     return sweep
+
+
+def enclosure(belief: Belief, half_side_m: float) -> np.ndarray:
+    """Return float ``[H, W]`` in [0, 1]: the share of known cells (observed or believed
+    obstacle; cells beyond the map count as known) in the square of half-side `half_side_m`
+    around each cell."""
+    size = 2 * int(round(half_side_m / belief.resolution)) + 1
+    known = (np.asarray(belief.observed, dtype=bool) | belief.obstacles).astype(np.float64)
+    return np.clip(ndimage.uniform_filter(known, size=size, mode="constant", cval=1.0), 0, 1)
 
 
 def foreign_weight(

@@ -243,3 +243,20 @@ def test_budget_territory_opens_teammates_ground_once_the_own_is_too_small():
         utility="visibility", sensor_range=1.5, territory="starts", territory_weight=0.25
     )
     assert sweep_gain(told, starts, energy_left=6.0).gain(north) == pytest.approx(0.25 * full)
+
+
+def test_sliver_weight_raises_unseen_cells_between_known_ground():
+    # A 2-cell-wide unseen strip between seen ground, and a large unseen region: with
+    # sliver_weight the strip's cells weigh more than the open region's, known cells stay 0.
+    observed = np.zeros((60, 60), dtype=bool)
+    observed[:, :30] = True
+    observed[:, 32:40] = True  # unseen strip at columns 30-31; unseen open region from 40
+    belief = Belief(np.zeros((60, 60), np.float32), observed, RES)
+    plain = sweep_gain(belief, CFG).weights
+    sliver = sweep_gain(belief, PlannerConfig(**{**CFG.__dict__, "sliver_weight": 2.0})).weights
+    assert plain[30, 30] == plain[30, 55] > 0
+    assert sliver[30, 30] > 2.0 * plain[30, 30]  # most of the strip's square is known
+    assert sliver[30, 55] < sliver[30, 30]
+    assert (sliver[observed] == 0).all()
+    with pytest.raises(ValueError, match="sliver_weight"):
+        PlannerConfig(sliver_weight=-1.0)
