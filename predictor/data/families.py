@@ -91,6 +91,20 @@ def with_family(preset: DataPreset, family: str) -> DataPreset:
     return dataclasses.replace(preset, family=family, **FAMILIES[family])
 
 
+def family_spec(family: str) -> dict | None:
+    """Return what a randomised family draws from (ranges, kinds, shares; for manifests and
+    generation keys), or None for a fixed family (its fields are in the preset itself)."""
+    if family not in RANDOMISED:
+        return None
+    return {
+        "parameters": {k: list(v) for k, v in MIXED.items()},
+        "kinds": [*MIXED_KINDS, "bush"],
+        "patched_share": PATCHED_SHARE,
+        "tries": MIXED_TRIES,
+        "note": "drawn per map from the terrain seed; the preset's terrain fields are unused",
+    }
+
+
 def terrain_config(preset: DataPreset, terrain_seed: int, attempt: int = 0) -> TerrainConfig:
     """Return the TerrainConfig of map ``terrain_seed`` of ``preset``.
 

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from predictor.data.families import family_spec
 from predictor.data.presets import DataPreset, format_bytes
 from predictor.data.samples import make_map_samples
 from predictor.data.store import (
@@ -49,9 +50,11 @@ _SPLIT_TAG = 0x5B117  # SeedSequence tag of the train/test permutation
 
 def generation_key(preset: DataPreset, seed: int) -> str:
     """Return the sha256 naming everything a shard's bytes depend on besides its range."""
-    text = json.dumps(
-        {"version": GENERATOR_VERSION, "preset": to_dict(preset), "seed": seed}, sort_keys=True
-    )
+    fields = {"version": GENERATOR_VERSION, "preset": to_dict(preset), "seed": seed}
+    spec = family_spec(preset.family)
+    if spec is not None:  # a randomised family's ranges shape the bytes too
+        fields["family"] = spec
+    text = json.dumps(fields, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -256,6 +259,7 @@ def _manifest(
         "version": GENERATOR_VERSION,
         "key": key,
         "preset": to_dict(preset),
+        **({"family": spec} if (spec := family_spec(preset.family)) is not None else {}),
         "seed": seed,
         "counts": {
             "total": count,

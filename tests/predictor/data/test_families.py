@@ -68,6 +68,9 @@ def test_mixed_draws_parameters_per_map_from_its_seed(monkeypatch: pytest.Monkey
     # The generated map honours its own draw (placement reaches the drawn fraction).
     grid = family_terrain(mixed, 5).grid
     assert abs(grid.obstacles.mean() - configs[5].obstacles.fraction) < 0.02
+    # The manifest says what the maps were drawn from (a fixed family's preset says it all).
+    assert families.family_spec("mixed")["kinds"][-1] == "bush"
+    assert families.family_spec("garden") is None
     # A fixed family ignores the seed.
     small = get_preset("small").data
     assert terrain_config(small, 1) == terrain_config(small, 2) == small.terrain_config()
