@@ -106,14 +106,16 @@ class PlannerConfig:
     """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``
     or ``"budget"``); in [0, 1]: 1 ignores territories, 0 never explores a teammate's."""
 
-    teammate_body: float = 0.0
+    teammate_body: float = 0.3
     """Radius in metres of the disc a LiDAR return from a teammate stands for in the local
     controller (elastic band and bumper lane). A teammate's beams hit only its LiDAR puck
     (0.06 m radius at beam height), not the 0.51 x 0.43 m body below the beams, so with 0
-    (the behaviour before session 12) a robot's lane can be clear while its wheel climbs the
+    (the behaviour before session 13) a robot's lane can be clear while its wheel climbs the
     teammate (14 of session 10's 16 roll-overs). With r > 0 each such return is replaced by
-    points on a circle of radius r around it; 0 to 1. Needs the simulator's per-beam hit
-    kind (`fourcnet run`, studies); the bridge's scans carry none and plan as with 0."""
+    points on a circle of radius r around it; 0 to 1. 0.3 since session 13: Table II's
+    roll-overs fell from 16 robots to 5 at the same coverage (docs/results.md). Needs the
+    per-beam hit kind (the simulator's, or the bridge's scan intensities); a hardware scan
+    without return classes has no teammate returns, as with 0."""
 
     predicted_obstacles: PredictedObstacles = "block"
     """What an obstacle the predictor placed in unobserved space does. ``"block"``

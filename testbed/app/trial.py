@@ -21,7 +21,6 @@ from planner.utility import Belief, territory_mask
 from predictor import metrics, registry
 from testbed.core.config import ConfigError, check_choice, check_range, to_dict
 from testbed.core.runio import SUMMARY, MetricsLog, StagedRun, write_json_atomic
-from testbed.world.lidar import HIT_OBSTACLE, HIT_ROBOT
 from testbed.world.sim import SimConfig, TeamSim
 from testbed.world.starts import LAYOUTS, start_poses
 from testbed.world.terrain import TerrainConfig, cached_terrain
@@ -135,18 +134,6 @@ def overlap_share(observed: list[np.ndarray]) -> float:
     """Return the share (%) of the world's cells observed by more than one robot."""
     count = np.sum(np.stack([np.asarray(o, dtype=np.int32) for o in observed]), axis=0)
     return float(100.0 * (count > 1).mean())
-
-
-def _control_points(frame, teammate_body: float) -> tuple[np.ndarray, np.ndarray | None]:
-    """Return ``(obstacle points [k, 2], teammate points [j, 2] or None)`` of a scan frame.
-
-    With `teammate_body` 0 the beams that hit robots are obstacle points like any other (in
-    beam order, the behaviour before session 12); otherwise they are passed apart, for the
-    policy to stand each for a teammate's body.
-    """
-    if teammate_body <= 0.0:
-        return frame.points_xy((HIT_OBSTACLE, HIT_ROBOT)), None
-    return frame.points_xy((HIT_OBSTACLE,)), frame.points_xy((HIT_ROBOT,))
 
 
 class Trial:
@@ -292,7 +279,7 @@ class Trial:
                 cmds = np.zeros((sim.n, 2))
                 for i in range(sim.n):
                     pose = sim.world.pose(i)
-                    points, mates = _control_points(sim.scans[i], body)
+                    points, mates = sim.scans[i].control_points(body)
                     cmds[i] = self.policies[i].control(
                         (pose[0], pose[1], pose[3]), points, dt, teammate_xy=mates
                     )

@@ -145,16 +145,16 @@ def test_give_up_time_must_be_positive():
         PlannerConfig(give_up_time=0.0)
 
 
-def test_a_teammate_return_stands_for_its_body_when_asked():
+def test_a_teammate_return_stands_for_its_body_by_default():
     # A teammate's puck 0.5 m ahead and 0.3 m to the left: outside the 0.25 m bumper lane,
     # so as a bare point it does not slow the robot, though its body reaches into the lane.
     puck = np.array([[2.0, 3.35]])
     pose = (1.5, 3.05, 0.0)
-    bare = ExplorationPolicy(PAPER)
+    bare = ExplorationPolicy(PlannerConfig(utility="paper", teammate_body=0.0))
     bare.plan(east_unknown_belief(), pose, energy_left=100.0)
     v_bare, _ = bare.control(pose, np.zeros((0, 2)), teammate_xy=puck)
     assert v_bare > 0.1
-    body = ExplorationPolicy(PlannerConfig(utility="paper", teammate_body=0.3))
+    body = ExplorationPolicy(PlannerConfig(utility="paper"))  # teammate_body 0.3
     body.plan(east_unknown_belief(), pose, energy_left=100.0)
     v_body, _ = body.control(pose, np.zeros((0, 2)), teammate_xy=puck)
     assert v_body <= 0.0  # the body's circle is in the lane at the bumper: stop or back off

@@ -245,7 +245,7 @@ def test_datum_round_trip() -> None:
 def test_stack_rebuilds_scans_and_maps_bit_for_bit() -> None:
     """The external stack's ScanFrame from (scan, odom, tf) equals the simulator's, so its
     map from received messages equals the in-process map exactly."""
-    from testbed.app.bridge.robot import beam_angles, obstacle_points, scan_frame
+    from testbed.app.bridge.robot import beam_angles, scan_frame
     from testbed.app.bridge.server import build_world
     from testbed.app.worlds import trial_config
     from testbed.world.mapping import RobotMap
@@ -279,7 +279,11 @@ def test_stack_rebuilds_scans_and_maps_bit_for_bit() -> None:
             stack_map.integrate(frame)
         np.testing.assert_array_equal(stack_map.observed, sim.maps[0].observed)
         np.testing.assert_array_equal(stack_map.obstacles, sim.maps[0].obstacles)
-        assert len(obstacle_points(frame)) == int(np.isin(ref.hit_kind, (2, 3)).sum())
+        points, mates = frame.control_points(0.0)
+        assert len(points) == int(np.isin(ref.hit_kind, (2, 3)).sum()) and mates is None
+        points, mates = frame.control_points(0.3)  # teammates apart, for their bodies
+        assert len(points) == int((ref.hit_kind == 2).sum())
+        assert len(mates) == int((ref.hit_kind == 3).sum())
         # Without return classes (a hardware scan) every return counts as an obstacle.
         scan.intensities = np.zeros(0, np.float32)
         bare = scan_frame(scan, odom, *lidar, beam_angles(scan, cfg.sim.world.lidar.angles))

@@ -34,7 +34,7 @@ from testbed.app.bridge.server import CONFIG_TOPIC, QOS_DEFAULT, SERVER_NODE, pe
 from testbed.app.bridge.transport import Context, NetConfig, Node, Received
 from testbed.core.config import ConfigError, from_dict, merge
 from testbed.world.comms import rasterize_points
-from testbed.world.lidar import HIT_NONE, HIT_OBSTACLE, HIT_ROBOT, LaserScan, ScanFrame
+from testbed.world.lidar import HIT_NONE, HIT_OBSTACLE, LaserScan, ScanFrame
 from testbed.world.physics import tilt_of
 
 log = logging.getLogger("fourcnet.bridge")
@@ -109,11 +109,6 @@ def beam_angles(scan: Any, configured: np.ndarray) -> np.ndarray:
     ):
         return configured
     return scan.angle_min + np.arange(n) * float(scan.angle_increment)
-
-
-def obstacle_points(frame: ScanFrame) -> np.ndarray:
-    """Return world ``[k, 2]`` points of the beams that hit obstacles or robots."""
-    return frame.points_xy((HIT_OBSTACLE, HIT_ROBOT))
 
 
 # ----------------------------------------------------------------------------- the stack
@@ -312,7 +307,8 @@ class RobotStack:
                 if self._planning is not None and self._planning.done():
                     self.policy = self._planning.result()  # re-raises a planner error
                     self._planning = None
-                v, w = self.policy.control(pose, obstacle_points(frame), self.dt)
+                points, mates = frame.control_points(self.cfg.planner.teammate_body)
+                v, w = self.policy.control(pose, points, self.dt, teammate_xy=mates)
                 t = messages.seconds(msg.header.stamp)
                 if self.stack.stamped:
                     self.pub_cmd.publish(
