@@ -55,17 +55,16 @@ def ray_table(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 @lru_cache(maxsize=32)
-def _flat_table(radius_cells: float, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def _flat_table(radius_cells: float, cols: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Return `ray_table`'s offsets flattened for a grid of `cols` columns.
 
-    ``(target rows int[K], flat targets int[K], flat lines int[K, L], r)``: ``row * cols +
-    col`` of each offset, so one gather on the raveled grid tests every line; `r` is the
-    disc's reach in cells.
+    ``(flat targets int[K], flat lines int[K, L], r)``: ``row * cols + col`` of each offset,
+    so one gather on the raveled grid tests every line; `r` is the disc's reach in cells.
     """
     targets, lines = ray_table(radius_cells)
     flat_targets = targets[:, 0] * cols + targets[:, 1]
     flat_lines = lines[..., 0] * cols + lines[..., 1]
-    return targets[:, 0].copy(), flat_targets, flat_lines, int(math.floor(radius_cells))
+    return flat_targets, flat_lines, int(math.floor(radius_cells))
 
 
 def visible(
@@ -78,15 +77,15 @@ def visible(
     those within `radius_cells` of `view` are tested.
     """
     rows, cols = occluders.shape
-    target_rows, flat_targets, flat_lines, r = _flat_table(float(radius_cells), cols)
+    flat_targets, flat_lines, r = _flat_table(float(radius_cells), cols)
     r0, c0 = int(view[0]), int(view[1])
     base = r0 * cols + c0
     cand = np.ravel(candidates)
     if r <= r0 < rows - r and r <= c0 < cols - r:  # the whole disc lies inside the grid
         keep = np.flatnonzero(cand[base + flat_targets])
     else:
-        targets, _ = ray_table(float(radius_cells))
-        tr = target_rows + r0
+        targets, _ = ray_table(float(radius_cells))  # cached: the offsets' rows and columns
+        tr = targets[:, 0] + r0
         tc = targets[:, 1] + c0
         inb = np.flatnonzero((tr >= 0) & (tr < rows) & (tc >= 0) & (tc < cols))
         keep = inb[cand[base + flat_targets[inb]]]

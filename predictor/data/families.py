@@ -70,7 +70,7 @@ MIXED_KINDS = ("grove", "hedge", "plot", "bed", "trees")
 """Obstacle kinds the ``mixed`` family draws a subset of, big kinds first (never rock or
 outcrop); every map also has bushes, placed last to fill the gaps."""
 MIXED_TRIES = 8
-"""Parameter draws per map before `mixed_terrain` gives up (a draw whose obstacles cannot be
+"""Parameter draws per map before `family_terrain` gives up (a draw whose obstacles cannot be
 placed at its density is replaced by the next)."""
 PATCHED_SHARE = 1.0 / 3.0
 RANDOMISED = ("mixed",)

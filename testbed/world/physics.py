@@ -35,13 +35,13 @@ ARENA_MB_BASE = 16
 ARENA_MB_PER_ROBOT = 3
 
 
-
 def tilt_of(wxyz: np.ndarray) -> float:
     """Return the tilt in radians of a body with orientation quaternion `wxyz` (w, x, y, z):
     the angle between its up axis and the world's (0 upright, pi upside down)."""
     _, x, y, _ = (float(q) for q in wxyz)
     up_z = 1.0 - 2.0 * (x * x + y * y)
     return float(np.arccos(np.clip(up_z, -1.0, 1.0)))
+
 
 class PhysicsDivergence(RunFailed, RuntimeError):
     """The simulation produced a MuJoCo warning or a non-finite state; the trial is invalid."""
