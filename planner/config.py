@@ -24,9 +24,11 @@ WEIGHT_PRESETS: dict[str, tuple[float, float, float]] = {
 
 Utility = Literal["paper", "visibility"]
 UTILITIES: tuple[str, ...] = get_args(Utility)
-Territory = Literal["none", "starts", "budget"]
+Territory = Literal["none", "starts", "budget", "balanced"]
 TERRITORIES: tuple[str, ...] = get_args(Territory)
 PredictedObstacles = Literal["block", "occlude"]
+Lanes = Literal["off", "also", "first"]
+LANES: tuple[str, ...] = get_args(Lanes)
 PREDICTED_OBSTACLES: tuple[str, ...] = get_args(PredictedObstacles)
 DEFAULT_SENSOR_RANGE = 1.5  # m, the paper's simulated LiDAR range
 
@@ -100,7 +102,11 @@ class PlannerConfig:
     remaining energy could sweep (energy left / `distance_cost` x 2 x the sensing radius,
     in m^2) raises the teammates' weight from `territory_weight` towards 1 in proportion
     to the shortfall, so a robot set down in a small territory (random start layouts) does
-    not spend its budget on slivers of it while fresh ground lies next door."""
+    not spend its budget on slivers of it while fresh ground lies next door.
+    ``"balanced"``: territories of equal area from the same plan, an additively weighted
+    Voronoi diagram of the starts whose weights give every robot 1/N of the world
+    (`planner.utility.balanced_weights`), so starts set down close together or at an edge
+    do not leave one robot a sliver."""
 
     territory_weight: float = 0.3
     """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``
@@ -162,6 +168,16 @@ class PlannerConfig:
 
     deep_rings: int = 3
     """Rings of deep goals at path energies of 1 .. this many sensing ranges; 1 to 20."""
+
+    lanes: Lanes = "off"
+    """Visibility utility: lane sweeps, a lawnmower's moves offered to the greedy choice. The
+    world is cut into parallel lanes along its longer side, as many as a swath of 2 x the
+    sensing radius needs to cover it (3 m apart for 1.5 m on 15 or 30 m, the first 1.5 m
+    from the edge), and every run of unobserved, reachable cells at least `goal_spacing`
+    long on a lane's centre line offers two candidates: enter it at one end by the
+    minimum-energy path, then drive the lane to the other end. ``"off"`` (default): none.
+    ``"also"``: lane sweeps compete with the frontier and deep goals. ``"first"``: while any
+    lane sweep sees something only lane sweeps are scored, then the frontier goals."""
 
     info_radius: float = 1.0
     """Eq. 16 radius ``d_r`` in metres of the disc around a frontier goal; > 0 and <= 10."""
@@ -259,6 +275,7 @@ class PlannerConfig:
         check("teammate_radius", 0.0, 20.0, lo_open=True)
         check_choice(n, "territory", self.territory, TERRITORIES)
         check_choice(n, "predicted_obstacles", self.predicted_obstacles, PREDICTED_OBSTACLES)
+        check_choice(n, "lanes", self.lanes, LANES)
         check("territory_weight", 0.0, 1.0)
         check("teammate_body", 0.0, 1.0)
         check("rate_offset", 0.0, 100.0)
@@ -300,4 +317,3 @@ class PlannerConfig:
             a, b, g = (float(x) for x in self.custom_weights)
             return a, b, g
         return WEIGHT_PRESETS[self.weight_preset]
-

@@ -27,6 +27,7 @@ from planner.utility import (
     cost_field,
     evaluate_frontiers,
     evaluate_goal,
+    evaluate_lane,
     sweep_gain,
 )
 
@@ -61,6 +62,7 @@ class ExplorationPolicy:
         self._path_xy = np.zeros((0, 2))
         self._band_xy = np.zeros((0, 2))
         self._progress = 0
+        self._via_index: int | None = None  # path index of a lane sweep's entry, not passed
         self._best_gap = math.inf
         self._stalled = 0.0
         self._abandoned = 0
@@ -155,7 +157,21 @@ class ExplorationPolicy:
             belief, frontiers, start, cfg, energy_left, field=field, skip_near=skip, sweep=sweep
         )
         held = None
-        if self._goal is not None:
+        if self._goal is not None and self._goal.lane is not None and sweeping:
+            along = 1 - self._goal.lane[0]
+            held = evaluate_lane(
+                belief,
+                field,
+                self._goal.lane,
+                int(self._goal.via[along]),
+                int(self._goal.goal[along]),
+                cfg,
+                sweep,
+                energy_left,
+            )
+            if held is not None and tuple(held.goal) != tuple(self._goal.goal):
+                held = None  # the lane is cut short of the held goal: choose afresh
+        elif self._goal is not None:
             held = evaluate_goal(
                 belief,
                 field,
@@ -210,7 +226,10 @@ class ExplorationPolicy:
             self._clear_goal()
             self._band_xy = np.zeros((0, 2))
             return 0.0, 0.0
-        gap = math.hypot(*(robot_xy - self._goal_xy))
+        if self._via_index is not None and self._progress >= self._via_index:
+            self._via_index, self._best_gap = None, math.inf  # on the lane: now the goal
+        aim = self._goal_xy if self._via_index is None else self._path_xy[self._via_index]
+        gap = math.hypot(*(robot_xy - aim))
         if gap < self._best_gap - _PROGRESS_STEP:
             self._best_gap, self._stalled = gap, 0.0
         else:
@@ -267,6 +286,13 @@ class ExplorationPolicy:
         self._goal_xy = grid.cell_to_world(np.asarray(candidate.goal, dtype=np.float64))
         self._path_xy = grid.cell_to_world(candidate.path.cells)
         self._progress = 0
+        # A lane sweep's path first heads for its lane's entry, maybe away from the goal:
+        # until the robot passes the entry, progress is measured towards the entry.
+        self._via_index = None
+        if candidate.via is not None:
+            hits = np.flatnonzero((candidate.path.cells == np.asarray(candidate.via)).all(axis=1))
+            if hits.size and hits[0] > 0:
+                self._via_index = int(hits[0])
 
     def _clear_goal(self) -> None:
         """Drop the held goal and its path."""
@@ -274,6 +300,7 @@ class ExplorationPolicy:
         self._goal_xy = None
         self._path_xy = np.zeros((0, 2))
         self._progress = 0
+        self._via_index = None
 
     def _within(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Return whether world points `a` and `b` are within `goal_tolerance` metres."""

@@ -188,6 +188,9 @@ class Candidate:
     utility: U of Eq. 15.
     path: the minimum-energy grid path from the robot to `goal`.
     frontier_size: cells in the goal's frontier cluster (0 when not from a cluster).
+    lane: ``(axis, index)`` of the lane a lane sweep drives (`PlannerConfig.lanes`;
+        `lane_cells`), or None for a goal reached by the minimum-energy path.
+    via: ``(row, col)`` where a lane sweep's path enters its lane (None without a lane).
 
     With the visibility utility, `info` is the gain in m^2 (weighted cells seen along the
     affordable part of the path and at the goal) and `utility` is info / (energy + offset).
@@ -203,6 +206,8 @@ class Candidate:
     utility: float
     path: GridPath
     frontier_size: int = 0
+    lane: tuple[int, int] | None = None
+    via: tuple[int, int] | None = None
 
 
 def cost_field(
@@ -332,9 +337,15 @@ def potential_map(weights: np.ndarray, half_side_cells: float, cell_area: float)
     return box * (size * size) * cell_area
 
 
-def territory_mask(grid: GridMap, starts_xy: np.ndarray, own: int) -> np.ndarray:
+_BALANCE_ITERATIONS = 200  # weight updates of a balanced split
+_BALANCE_TOLERANCE = 0.01  # largest share of the grid a balanced territory may be off by
+
+
+def territory_mask(
+    grid: GridMap, starts_xy: np.ndarray, own: int, balanced: bool = False
+) -> np.ndarray:
     """Return bool ``[H, W]`` of `grid`: cells whose centre is nearer start `own` than any
-    other start.
+    other start (``balanced``: less its weight, `balanced_weights`, so shares are equal).
 
     `starts_xy` is ``[N, 2]`` world positions in metres (the team's start positions); ties go
     to the lower index, so the N masks of a team partition the grid. With one start the whole
@@ -343,9 +354,58 @@ def territory_mask(grid: GridMap, starts_xy: np.ndarray, own: int) -> np.ndarray
     starts = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
     if not 0 <= own < starts.shape[0]:
         raise ValueError(f"territory_mask: own = {own} is not an index of {starts.shape[0]} starts")
-    centres = grid.cell_to_world(np.stack(np.indices(grid.shape), axis=-1))
-    d2 = ((centres[None] - starts[:, None, None, :]) ** 2).sum(axis=-1)
+    d2 = _start_distances(grid, starts)
+    if balanced:
+        d = np.sqrt(d2)
+        return np.argmin(d - balanced_weights(d)[:, None, None], axis=0) == own
     return np.argmin(d2, axis=0) == own
+
+
+def _start_distances(grid: GridMap, starts: np.ndarray) -> np.ndarray:
+    """Return float ``[N, H, W]``: squared metres from every cell centre to every start."""
+    centres = grid.cell_to_world(np.stack(np.indices(grid.shape), axis=-1))
+    return ((centres[None] - starts[:, None, None, :]) ** 2).sum(axis=-1)
+
+
+def balanced_weights(d: np.ndarray) -> np.ndarray:
+    """Return additive weights ``[N]`` (m) that split the grid into N equal shares.
+
+    `d` ``[N, H, W]`` holds each cell's distance to each start in metres. Cell -> argmin over
+    starts of ``d - weight`` (an additively weighted Voronoi diagram, whose border between
+    two starts moves by half of their weights' difference, however close the starts are):
+    with all weights 0 that is the nearest start. Starts set down close together or against
+    an edge give some robots a small cell; raising a small cell's weight pushes its border
+    outwards until every cell holds 1/N of the grid (to `_BALANCE_TOLERANCE`), by steps that
+    grow while the misassigned cells shrink and halve when they do not. Deterministic: the
+    same starts give the same split on every robot, so a team needs no radio to agree on it.
+    """
+    n = d.shape[0]
+    weights = np.zeros(n)
+    if n < 2:
+        return weights
+    flat = d.reshape(n, -1)
+    total = flat.shape[1]
+    target = total / n
+
+    def shares(w: np.ndarray) -> np.ndarray:
+        return np.bincount(np.argmin(flat - w[:, None], axis=0), minlength=n)
+
+    share = shares(weights)
+    miss = np.abs(share - target).sum()  # cells on the wrong side of a balanced split
+    step = float(np.median(flat))  # m per share's worth of imbalance; halved on overshoot
+    for _ in range(_BALANCE_ITERATIONS):
+        if np.abs(share - target).max() <= _BALANCE_TOLERANCE * total or step < 1e-9:
+            break
+        trial = weights + step * (target - share) / target
+        trial -= trial.mean()
+        trial_share = shares(trial)
+        trial_miss = np.abs(trial_share - target).sum()
+        if trial_miss < miss:
+            weights, share, miss = trial, trial_share, trial_miss
+            step *= 1.2
+        else:
+            step *= 0.5
+    return weights
 
 
 def evaluate_goal(
@@ -379,17 +439,8 @@ def evaluate_goal(
     if config.utility == "visibility":
         if sweep is None:
             sweep = sweep_gain(belief, config, energy_left)
-        budget = math.inf if energy_left is None else float(energy_left)
-        paid = cells[field.cost[cells[:, 0], cells[:, 1]] <= budget]
-        if paid.shape[0] == 0:
-            paid = cells[:1]
-        views = viewpoints(paid, config.view_step / belief.resolution)
-        info = sweep.gain(views)
-        spend = min(path.cost, budget)
-        value = info
-        if sweep.potential is not None and paid.shape[0] == cells.shape[0]:
-            value += config.potential_weight * float(sweep.potential[goal])
-        utility = value / (spend + config.rate_offset + 1e-9)
+        spent = field.cost[cells[:, 0], cells[:, 1]]
+        info, utility = _sweep_score(belief, cells, spent, path, goal, config, sweep, energy_left)
     else:
         if density is None:
             density = belief.info_density()
@@ -398,6 +449,158 @@ def evaluate_goal(
         utility = alpha * info + beta * t_norm + gamma * d_norm
     return Candidate(
         goal, info, trav, path.length_m, t_norm, d_norm, path.cost, utility, path, frontier_size
+    )
+
+
+def _sweep_score(
+    belief: Belief,
+    cells: np.ndarray,
+    spent: np.ndarray,
+    path: GridPath,
+    goal: tuple[int, int],
+    config: PlannerConfig,
+    sweep: SweepGain,
+    energy_left: float | None,
+) -> tuple[float, float]:
+    """Return ``(gain in m^2, gain / (energy + rate_offset))`` of driving `cells`.
+
+    `spent` ``[N]`` is the energy from the start to each cell of the path; only the cells the
+    budget `energy_left` pays for are seen.
+    """
+    budget = math.inf if energy_left is None else float(energy_left)
+    paid = cells[spent <= budget]
+    if paid.shape[0] == 0:
+        paid = cells[:1]
+    views = viewpoints(paid, config.view_step / belief.resolution)
+    info = sweep.gain(views)
+    value = info
+    if sweep.potential is not None and paid.shape[0] == cells.shape[0]:
+        value += config.potential_weight * float(sweep.potential[goal])
+    return info, value / (min(path.cost, budget) + config.rate_offset + 1e-9)
+
+
+def lane_axis(shape: tuple[int, int]) -> int:
+    """Return the axis lanes run along for a grid of `shape`: 0 (rows, along x) when the
+    grid is at least as wide as it is tall, else 1 (columns, along y)."""
+    rows, cols = shape
+    return 0 if cols >= rows else 1
+
+
+def lane_indices(shape: tuple[int, int], resolution: float, sensing_radius: float) -> np.ndarray:
+    """Return the row (axis 0) or column (axis 1) indices of the lanes' centre lines.
+
+    The grid's extent across the lanes is cut into ``n = ceil(extent / (2 s))`` equal strips,
+    ``s`` the sensing radius, and each lane runs along the middle of one: on 15 or 30 m with
+    s = 1.5 m the lanes are 3 m apart, the first 1.5 m from the edge.
+    """
+    axis = lane_axis(shape)
+    across = shape[axis]
+    extent = across * resolution
+    n = max(1, math.ceil(extent / (2.0 * sensing_radius) - 1e-9))
+    centres = (np.arange(n) + 0.5) * extent / n
+    return np.clip(np.floor(centres / resolution).astype(np.int64), 0, across - 1)
+
+
+def lane_cells(shape: tuple[int, int], axis: int, index: int) -> np.ndarray:
+    """Return int ``[L, 2]`` cells of lane `index` along `axis`, in increasing order."""
+    rows, cols = shape
+    if axis == 0:
+        return np.stack([np.full(cols, index), np.arange(cols)], axis=1)
+    return np.stack([np.arange(rows), np.full(rows, index)], axis=1)
+
+
+def lane_runs(
+    belief: Belief, field: CostField, allowed: np.ndarray, config: PlannerConfig
+) -> list[tuple[int, int, int, int]]:
+    """Return lane sweeps ``(axis, index, entry, end)``: for every run of unobserved,
+    allowed, unblocked cells at least `goal_spacing` long on a lane's centre line, one
+    sweep from each end to the other (`entry` and `end` are positions along the lane)."""
+    axis = lane_axis(belief.shape)
+    observed = np.asarray(belief.observed, dtype=bool)
+    usable = allowed & ~observed & ~field.blocked & np.isfinite(field.cost)
+    shortest = max(2, int(round(config.goal_spacing / belief.resolution)))
+    sweeps = []
+    for index in lane_indices(belief.shape, belief.resolution, config.sensing_radius):
+        line = usable[index] if axis == 0 else usable[:, index]
+        edges = np.diff(np.concatenate([[0], line.astype(np.int8), [0]]))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+        for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+            if b - a + 1 >= shortest:
+                sweeps += [(axis, int(index), a, b), (axis, int(index), b, a)]
+    return sweeps
+
+
+def evaluate_lane(
+    belief: Belief,
+    field: CostField,
+    lane: tuple[int, int],
+    entry: int,
+    end: int,
+    config: PlannerConfig,
+    sweep: SweepGain | None = None,
+    energy_left: float | None = None,
+) -> Candidate | None:
+    """Return the `Candidate` of sweeping lane `lane` ``(axis, index)`` from position `entry`
+    to `end`, or None when its entry is unreachable.
+
+    The path is the minimum-energy path to the entry cell, then the lane's cells to `end`,
+    cut before the first blocked or unreachable one. A robot already beside the run (within
+    the sensing radius of the centre line, between entry and end) enters the lane abreast of
+    where it stands, so a held sweep is not driven back to its entry. Visibility utility only.
+    """
+    axis, index = lane
+    line = lane_cells(belief.shape, axis, index)
+    along = 1 - axis
+    start = field.start
+    near = max(1, int(round(config.sensing_radius / belief.resolution)))
+    lo, hi = min(entry, end), max(entry, end)
+    if abs(start[axis] - index) <= near and lo <= start[along] <= hi:
+        entry = int(start[along])
+    step = 1 if end >= entry else -1
+    seg = line[entry : end + step : step] if end + step >= 0 else line[entry::step]
+    ok = ~field.blocked[seg[:, 0], seg[:, 1]] & np.isfinite(field.cost[seg[:, 0], seg[:, 1]])
+    bad = np.flatnonzero(~ok)
+    if bad.size:
+        seg = seg[: bad[0]]
+    if seg.shape[0] < 2:
+        return None
+    head = field.path_to((int(seg[0, 0]), int(seg[0, 1])))
+    if head is None:
+        return None
+    cells = np.concatenate([head, seg[1:]])
+    path = grid_path(
+        cells, belief.heights, belief.resolution, config.distance_cost, config.climb_cost
+    )
+    h = belief.heights[seg[:, 0], seg[:, 1]].astype(np.float64)
+    steps = config.distance_cost * belief.resolution + config.climb_cost * np.maximum(
+        0.0, np.diff(h)
+    )
+    spent = np.concatenate(
+        [
+            field.cost[head[:, 0], head[:, 1]],
+            float(field.cost[tuple(seg[0])]) + np.cumsum(steps),
+        ]
+    )
+    if sweep is None:
+        sweep = sweep_gain(belief, config, energy_left)
+    goal = (int(seg[-1, 0]), int(seg[-1, 1]))
+    info, utility = _sweep_score(belief, cells, spent, path, goal, config, sweep, energy_left)
+    rows, cols = belief.shape
+    diagonal = math.hypot(rows, cols)
+    trav = float(belief.heights[cells[:, 0], cells[:, 1]].astype(np.float64).sum())
+    return Candidate(
+        goal,
+        info,
+        trav,
+        path.length_m,
+        trav / (belief.z_max * diagonal),
+        path.length_m / (belief.resolution * diagonal),
+        path.cost,
+        utility,
+        path,
+        0,
+        lane=(int(axis), int(index)),
+        via=(int(seg[0, 0]), int(seg[0, 1])),
     )
 
 
@@ -456,6 +659,18 @@ def evaluate_frontiers(
             continue
         if sweeping and candidate.info > 0 or not sweeping and candidate.cost <= budget:
             candidates.append(candidate)
+    if sweeping and config.lanes != "off":
+        lanes = []
+        for axis, index, entry, end in lane_runs(belief, field, allowed, config):
+            candidate = evaluate_lane(
+                belief, field, (axis, index), entry, end, config, sweep, energy_left
+            )
+            if candidate is not None and candidate.info > 0:
+                lanes.append(candidate)
+        if config.lanes == "first" and lanes:
+            candidates = lanes
+        else:
+            candidates += lanes
     candidates.sort(key=lambda c: -c.utility)
     return candidates
 

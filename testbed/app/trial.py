@@ -170,7 +170,7 @@ class Trial:
         g = self.terrain.grid
         starts_xy = np.array([p[:2] for p in self.starts])
         self.territories: list[np.ndarray | None] = [
-            territory_mask(g, starts_xy, i)
+            territory_mask(g, starts_xy, i, balanced=planner_cfg.territory == "balanced")
             if planner_cfg.territory != "none" and cfg.robots > 1
             else None
             for i in range(cfg.robots)

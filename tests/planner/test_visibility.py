@@ -196,6 +196,21 @@ def test_territory_masks_partition_the_grid_by_nearest_start():
         territory_mask(small, starts, 3)
 
 
+def test_balanced_territories_give_starts_set_down_together_equal_shares():
+    # Two starts 0.7 m apart in a corner and one far away: Voronoi gives the pair slivers.
+    starts = np.array([[1.0, 1.0], [1.5, 1.5], [5.0, 5.0]])
+    grid = GridMap(np.zeros((60, 60), np.float32), np.zeros((60, 60), bool), RES)
+    plain = [territory_mask(grid, starts, i).mean() for i in range(3)]
+    assert min(plain) < 0.1
+    masks = [territory_mask(grid, starts, i, balanced=True) for i in range(3)]
+    assert (np.sum(masks, axis=0) == 1).all()
+    assert np.allclose([m.mean() for m in masks], 1 / 3, atol=0.01)
+    # The same starts give the same split (every robot computes it alone).
+    again = territory_mask(grid, starts, 0, balanced=True)
+    assert (again == masks[0]).all()
+    assert PlannerConfig(territory="balanced").territory == "balanced"
+
+
 def test_teammate_territory_is_weighted_down_only_when_asked():
     plain = _east_unknown()
     # The north half (rows >= 30) is a teammate's territory.
@@ -260,3 +275,106 @@ def test_sliver_weight_raises_unseen_cells_between_known_ground():
     assert (sliver[observed] == 0).all()
     with pytest.raises(ValueError, match="sliver_weight"):
         PlannerConfig(sliver_weight=-1.0)
+
+
+def test_lanes_are_a_swath_apart_along_the_longer_side():
+    from planner.utility import lane_axis, lane_indices
+
+    assert lane_indices((150, 150), 0.1, 1.5).tolist() == [15, 45, 75, 105, 135]
+    assert lane_indices((300, 300), 0.1, 1.5).tolist() == list(range(15, 300, 30))
+    # 45 x 15 m: lanes run along x (rows); 15 x 45 m: along y (columns).
+    assert lane_axis((150, 450)) == 0 and len(lane_indices((150, 450), 0.1, 1.5)) == 5
+    assert lane_axis((450, 150)) == 1 and len(lane_indices((450, 150), 0.1, 1.5)) == 5
+    # A width that is not a multiple of the swath: lanes closer than 2 s, never farther.
+    assert np.diff(lane_indices((100, 100), 0.1, 1.5)).max() * 0.1 <= 3.0
+
+
+def _open_belief(wall_col: int | None = None) -> Belief:
+    observed = np.zeros((60, 60), dtype=bool)
+    observed[12:19, 2:9] = True  # the start view around (15, 5)
+    image = np.zeros((60, 60), np.float32)
+    if wall_col is not None:
+        image[10:20, wall_col] = 1.0  # a believed obstacle across lane row 15
+    return Belief(image, observed, RES)
+
+
+def test_a_lane_sweep_drives_along_its_lane_and_stops_at_an_obstacle():
+    from planner.utility import evaluate_lane
+
+    cfg = PlannerConfig(**{**CFG.__dict__, "lanes": "also"})
+    belief = _open_belief()
+    field = cost_field(belief, (15, 5), cfg)
+    sweep = evaluate_lane(belief, field, (0, 15), 9, 55, cfg)
+    assert sweep is not None and sweep.lane == (0, 15)
+    assert sweep.goal == (15, 55) and sweep.via == (15, 9)
+    # After the entry every cell of the path lies on the lane's row.
+    cells = sweep.path.cells
+    assert (cells[-47:, 0] == 15).all() and cells[-1].tolist() == [15, 55]
+    assert sweep.cost == pytest.approx(5.0, abs=1e-6)  # 50 cells of 0.1 m on flat ground
+    walled = _open_belief(wall_col=40)
+    cut = evaluate_lane(walled, cost_field(walled, (15, 5), cfg), (0, 15), 9, 55, cfg)
+    assert cut is not None and cut.goal == (15, 39)
+    # A robot beside the run enters it abreast of where it stands, not at its far entry.
+    beside = evaluate_lane(belief, cost_field(belief, (17, 30), cfg), (0, 15), 9, 55, cfg)
+    assert beside is not None and beside.via == (15, 30)
+
+
+def test_lane_sweeps_are_offered_only_when_asked_and_held_along_the_lane():
+    belief = _open_belief()
+    frontiers = find_frontiers(belief.observed, belief.obstacles, CFG.min_frontier_size)
+    plain = evaluate_frontiers(belief, frontiers, (15, 5), CFG)
+    assert plain and all(c.lane is None for c in plain)
+    first = PlannerConfig(**{**CFG.__dict__, "lanes": "first"})
+    lanes = evaluate_frontiers(belief, frontiers, (15, 5), first)
+    assert lanes and all(c.lane is not None for c in lanes)
+    also = PlannerConfig(**{**CFG.__dict__, "lanes": "also"})
+    mixed = evaluate_frontiers(belief, frontiers, (15, 5), also)
+    assert {c.lane is None for c in mixed} == {True, False}
+    # The policy holds a lane sweep as the robot drives it: same goal, entry where it is.
+    policy = ExplorationPolicy(first)
+    held = policy.plan(belief, (0.55, 1.55, 0.0), energy_left=100.0)
+    assert held is not None and held.lane is not None
+    axis, index = held.lane
+    along = 1 - axis
+    mid = list(held.goal)
+    mid[along] = (held.via[along] + held.goal[along]) // 2
+    xy = belief.grid.cell_to_world(np.asarray(mid, dtype=np.float64))
+    seen = belief.observed.copy()  # what the robot saw on the way
+    lo, hi = sorted((held.via[along], mid[along]))
+    if axis == 0:
+        seen[max(0, index - 15) : index + 16, lo : hi + 1] = True
+    else:
+        seen[lo : hi + 1, max(0, index - 15) : index + 16] = True
+    moved = Belief(belief.image, seen, RES)
+    again = policy.plan(moved, (float(xy[0]), float(xy[1]), 0.0), energy_left=100.0)
+    assert again is not None and again.goal == held.goal and again.via == tuple(mid)
+    with pytest.raises(ValueError, match="lanes"):
+        PlannerConfig(lanes="sometimes")
+
+
+def test_driving_to_a_lane_entry_away_from_the_goal_is_progress():
+    from planner.utility import evaluate_lane
+
+    # A sweep whose entry lies on the far side from its goal: the way to the entry takes
+    # the robot away from the goal for longer than the stuck timer.
+    cfg = PlannerConfig(**{**CFG.__dict__, "lanes": "first"})
+    belief = _open_belief()
+    start = (35, 5)
+    held = evaluate_lane(belief, cost_field(belief, start, cfg), (0, 15), 55, 9, cfg)
+    assert held is not None and held.via == (15, 55) and held.goal == (15, 9)
+    policy = ExplorationPolicy(cfg)
+    policy._set_goal(held, belief)
+    path = belief.grid.cell_to_world(held.path.cells)
+    entry = int(np.flatnonzero((held.path.cells == held.via).all(axis=1))[0])
+    assert np.hypot(*(path[entry] - path[-1])) > 2 * np.hypot(*(path[0] - path[-1]))
+    # Creep along the path to the entry at 0.3 m/s, the goal receding the whole way.
+    t, dt, s = 0.0, 0.1, 0.0
+    seg = np.hypot(*np.diff(path[: entry + 1], axis=0).T)
+    total = float(seg.sum())
+    while s < total:
+        xy = path[min(int(np.searchsorted(np.cumsum(seg), s)), entry)]
+        policy.control((float(xy[0]), float(xy[1]), 0.0), np.zeros((0, 2)), dt)
+        s += 0.3 * dt
+        t += dt
+    assert t > cfg.stuck_timeout
+    assert policy.abandoned == 0 and policy.goal is not None and policy.goal.goal == held.goal
