@@ -34,6 +34,16 @@ from planner.utility import (
 _PROGRESS_WINDOW = 30  # path points searched ahead of the last progress index per tick
 _PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stuck timer
 _GIVE_UP_RADIUS = 0.3  # m a robot must move from its anchor to reset the give-up timer
+# s a back-off (the band's answer to a point at the bumper) is held once begun: a robot that
+# backed off one tick and turned a little used to see its lane clear, drive on at full speed
+# with the obstacle at its wheel and back off again, tick after tick, until the wheel climbed
+# a trunk and it rolled over (seen twice in 30 m trials). Held, it backs off 7.5 cm first.
+_BACKOFF_HOLD = 0.5
+# rad the body may tilt more within one control tick while driving forward before the robot
+# backs off straight: a wheel climbing an obstacle beside the lane (which the bumper lane
+# does not see) tilts the body 5-7 degrees per 0.1 s tick; driving over terrain, under 1.
+_TILT_RISE = math.radians(3.0)
+_TILT_BACKOFF_SPEED = 0.15  # m/s, as the band's back-off
 
 
 _BODY_POINTS = 12  # points on the circle that stands for a teammate's body
@@ -63,6 +73,11 @@ class ExplorationPolicy:
         self._band_xy = np.zeros((0, 2))
         self._progress = 0
         self._via_index: int | None = None  # path index of a lane sweep's entry, not passed
+        self._backoff = 0.0  # s left of a held back-off
+        self._backoff_cmd = (0.0, 0.0)
+        self._last_tilt: float | None = None
+        self._last_v = 0.0
+        self._tilt_backoffs = 0
         self._best_gap = math.inf
         self._stalled = 0.0
         self._abandoned = 0
@@ -193,12 +208,18 @@ class ExplorationPolicy:
         self._set_goal(choice, belief)
         return choice
 
+    @property
+    def tilt_backoffs(self) -> int:
+        """Return how many times the tilt guard backed the robot off (`control`'s tilt)."""
+        return self._tilt_backoffs
+
     def control(
         self,
         pose: tuple[float, float, float],
         obstacle_xy: np.ndarray,
         dt: float = 0.1,
         teammate_xy: np.ndarray | None = None,
+        tilt: float | None = None,
     ) -> tuple[float, float]:
         """Return ``(v in m/s, omega in rad/s)`` toward the held goal; (0, 0) without one.
 
@@ -208,8 +229,23 @@ class ExplorationPolicy:
         `teammate_body` (`teammate_points`); None when the scan does not say. A goal
         approached by less than 0.2 m within `stuck_timeout` is abandoned: it is remembered
         like a reached goal so it is not chosen again, and the next planning cycle picks
-        another.
+        another. `tilt` is the body's tilt from upright in radians (IMU or odometry
+        orientation), None when unknown: if it rose by more than 3 degrees since the last tick
+        while the robot drove forward, a wheel is climbing something, and the robot backs off
+        straight for half a second.
         """
+        v, omega = self._control(pose, obstacle_xy, dt, teammate_xy, tilt)
+        self._last_tilt, self._last_v = tilt, v
+        return v, omega
+
+    def _control(
+        self,
+        pose: tuple[float, float, float],
+        obstacle_xy: np.ndarray,
+        dt: float,
+        teammate_xy: np.ndarray | None,
+        tilt: float | None,
+    ) -> tuple[float, float]:
         if self._goal_xy is None or self._path_xy.shape[0] == 0:
             self._band_xy = np.zeros((0, 2))
             return 0.0, 0.0
@@ -253,7 +289,22 @@ class ExplorationPolicy:
         if remaining.shape[0] == 0:
             remaining = self._path_xy[-1:]
         self._band_xy = self.band.update(remaining, pose, obstacle_xy)
-        return self.band.command(pose, self._band_xy, obstacle_xy)
+        climbing = (
+            tilt is not None
+            and self._last_tilt is not None
+            and self._last_v > 0.0
+            and tilt - self._last_tilt > _TILT_RISE
+        )
+        if climbing:
+            self._tilt_backoffs += 1
+            self._backoff, self._backoff_cmd = _BACKOFF_HOLD, (-_TILT_BACKOFF_SPEED, 0.0)
+        if self._backoff > 0.0:
+            self._backoff -= dt
+            return self._backoff_cmd
+        v, omega = self.band.command(pose, self._band_xy, obstacle_xy)
+        if v < 0.0:
+            self._backoff, self._backoff_cmd = _BACKOFF_HOLD - dt, (v, omega)
+        return v, omega
 
     def _held_in_place(self, robot_xy: np.ndarray, dt: float) -> bool:
         """Advance the give-up timer; return True once it passes `give_up_time`."""

@@ -281,7 +281,11 @@ class Trial:
                     pose = sim.world.pose(i)
                     points, mates = sim.scans[i].control_points(body)
                     cmds[i] = self.policies[i].control(
-                        (pose[0], pose[1], pose[3]), points, dt, teammate_xy=mates
+                        (pose[0], pose[1], pose[3]),
+                        points,
+                        dt,
+                        teammate_xy=mates,
+                        tilt=sim.world.tilt(i),
                     )
                 sim.tick(cmds)
                 tick += 1
@@ -396,6 +400,7 @@ class Trial:
                 "points_received": int(sim.comms.points_received[i]),
                 "goals_reached": len(self.policies[i].reached_xy) - self.policies[i].abandoned,
                 "goals_abandoned": self.policies[i].abandoned,
+                "tilt_backoffs": self.policies[i].tilt_backoffs,
                 "gave_up": self.policies[i].gave_up,
                 "tipped_over": bool(sim.tipped[i]),
                 "tipped_at": float(sim.tipped_at[i]) if sim.tipped[i] else None,

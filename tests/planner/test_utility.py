@@ -229,7 +229,7 @@ def test_potential_weight_prefers_a_goal_beside_large_unseen_ground():
     frontiers = find_frontiers(belief.observed, belief.obstacles, 1)
     picks = {}
     for w in (0.0, 1.0):
-        cfg = PlannerConfig(robot_radius=0.0, potential_weight=w, deep_goals=False)
+        cfg = PlannerConfig(robot_radius=0.0, potential_weight=w, deep_goals=False, lanes="off")
         best = evaluate_frontiers(belief, frontiers, (10, 5), cfg)[0]
         picks[w] = best.goal
     assert 7 <= picks[0.0][1] <= 13  # the sliver

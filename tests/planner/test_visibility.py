@@ -322,7 +322,8 @@ def test_a_lane_sweep_drives_along_its_lane_and_stops_at_an_obstacle():
 def test_lane_sweeps_are_offered_only_when_asked_and_held_along_the_lane():
     belief = _open_belief()
     frontiers = find_frontiers(belief.observed, belief.obstacles, CFG.min_frontier_size)
-    plain = evaluate_frontiers(belief, frontiers, (15, 5), CFG)
+    off = PlannerConfig(**{**CFG.__dict__, "lanes": "off"})
+    plain = evaluate_frontiers(belief, frontiers, (15, 5), off)
     assert plain and all(c.lane is None for c in plain)
     first = PlannerConfig(**{**CFG.__dict__, "lanes": "first"})
     lanes = evaluate_frontiers(belief, frontiers, (15, 5), first)

@@ -308,7 +308,9 @@ class RobotStack:
                     self.policy = self._planning.result()  # re-raises a planner error
                     self._planning = None
                 points, mates = frame.control_points(self.cfg.planner.teammate_body)
-                v, w = self.policy.control(pose, points, self.dt, teammate_xy=mates)
+                v, w = self.policy.control(
+                    pose, points, self.dt, teammate_xy=mates, tilt=self._tilt(stamp)
+                )
                 t = messages.seconds(msg.header.stamp)
                 if self.stack.stamped:
                     self.pub_cmd.publish(
