@@ -90,9 +90,9 @@ class PlannerConfig:
     about its sensing range around where it drove, and explores on near where it was last
     heard; > 0 and <= 20."""
 
-    territory: Territory = "balanced"
+    territory: Territory = "starts"
     """Split the world among the team before any radio contact (visibility utility).
-    ``"starts"``: every robot knows the team's start positions (the deployment
+    ``"starts"`` (default): every robot knows the team's start positions (the deployment
     plan, as a team is set down) and weights the unobserved cells nearer a teammate's start
     than its own by `territory_weight`, so robots that have not met yet do not sweep the same
     ground. Needs no radio; a robot alone, or one without the plan (the bridge), plans as
@@ -103,11 +103,10 @@ class PlannerConfig:
     in m^2) raises the teammates' weight from `territory_weight` towards 1 in proportion
     to the shortfall, so a robot set down in a small territory (random start layouts) does
     not spend its budget on slivers of it while fresh ground lies next door.
-    ``"balanced"`` (default since session 14; ``"starts"`` before): territories of equal
-    area from the same plan, an additively weighted Voronoi diagram of the starts whose
-    weights give every robot 1/N of the world (`planner.utility.balanced_weights`), so
-    starts set down close together or at an edge do not leave one robot a sliver
-    (docs/results.md, the sweep-limit section)."""
+    ``"balanced"``: territories of equal area from the same plan, an additively weighted
+    Voronoi diagram of the starts whose weights give every robot 1/N of the world
+    (`planner.utility.balanced_weights`), so starts set down close together or at an edge
+    do not leave one robot a sliver (docs/results.md, the sweep-limit section)."""
 
     territory_weight: float = 0.3
     """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``
@@ -170,14 +169,15 @@ class PlannerConfig:
     deep_rings: int = 3
     """Rings of deep goals at path energies of 1 .. this many sensing ranges; 1 to 20."""
 
-    lanes: Lanes = "also"
+    lanes: Lanes = "off"
     """Visibility utility: lane sweeps, a lawnmower's moves offered to the greedy choice. The
     world is cut into parallel lanes along its longer side, as many as a swath of 2 x the
     sensing radius needs to cover it (3 m apart for 1.5 m on 15 or 30 m, the first 1.5 m
     from the edge), and every run of unobserved, reachable cells at least `goal_spacing`
     long on a lane's centre line offers two candidates: enter it at one end by the
-    minimum-energy path, then drive the lane to the other end. ``"off"``: none (before
-    session 14). ``"also"`` (default): lane sweeps compete with the frontier and deep goals.
+    minimum-energy path, then drive the lane to the other end. ``"off"`` (default): none.
+    ``"also"``: lane sweeps compete with the frontier and deep goals (about 24 ms more per
+    planning cycle on 150 x 150, `benchmarks/planner_speed.py`).
     ``"first"``: while any lane sweep sees something only lane sweeps are scored, then the
     frontier goals."""
 
