@@ -123,6 +123,15 @@ class PlannerConfig:
     per-beam hit kind (the simulator's, or the bridge's scan intensities); a hardware scan
     without return classes has no teammate returns, as with 0."""
 
+    roll_guard: bool = False
+    """Local control: hold a back-off for 0.5 s once begun (straight back, ended early by a
+    point just behind the body), and back off straight for 0.5 s when the body's tilt rises
+    by more than 3 degrees in one tick while driving forward (a wheel climbing something
+    beside the bumper lane; needs the tilt, which the trial and the bridge pass). Against
+    the roll-over seen in session 14: a robot alternating a one-tick back-off with full
+    speed against a trunk at its wheel until it rolled over. Off by default (docs/results.md:
+    measured against the sweep limit, not yet in Table II)."""
+
     predicted_obstacles: PredictedObstacles = "block"
     """What an obstacle the predictor placed in unobserved space does. ``"block"``
     (default): it blocks paths (inflated like an observed one), occludes the visibility

@@ -61,6 +61,24 @@ def teammate_points(hits_xy: np.ndarray, radius: float) -> np.ndarray:
     return (hits[:, None, :] + ring[None, :, :]).reshape(-1, 2)
 
 
+_REAR_EXTENT = 0.30  # m, centre to rear bumper (the Jackal is symmetric; cf. the front's)
+_REAR_MARGIN = 0.08  # m behind the rear bumper within which a point ends a held back-off
+_HALF_WIDTH = 0.30  # m, half of the lane behind the body a held back-off keeps clear
+
+
+def _rear_blocked(pose: tuple[float, float, float], obstacle_xy: np.ndarray) -> bool:
+    """Return whether an obstacle point lies in the lane just behind the body."""
+    points = np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2)
+    if points.size == 0:
+        return False
+    dx, dy = points[:, 0] - pose[0], points[:, 1] - pose[1]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    behind = -(c * dx + s * dy)
+    lateral = -s * dx + c * dy
+    lane = (behind > 0.0) & (np.abs(lateral) <= _HALF_WIDTH)
+    return bool(lane.any() and behind[lane].min() <= _REAR_EXTENT + _REAR_MARGIN)
+
+
 class ExplorationPolicy:
     """One robot's exploration policy: goal selection (Eq. 15-17) and elastic-band control."""
 
@@ -290,7 +308,8 @@ class ExplorationPolicy:
             remaining = self._path_xy[-1:]
         self._band_xy = self.band.update(remaining, pose, obstacle_xy)
         climbing = (
-            tilt is not None
+            self.config.roll_guard
+            and tilt is not None
             and self._last_tilt is not None
             and self._last_v > 0.0
             and tilt - self._last_tilt > _TILT_RISE
@@ -298,12 +317,14 @@ class ExplorationPolicy:
         if climbing:
             self._tilt_backoffs += 1
             self._backoff, self._backoff_cmd = _BACKOFF_HOLD, (-_TILT_BACKOFF_SPEED, 0.0)
+        if self._backoff > 0.0 and _rear_blocked(pose, obstacle_xy):
+            self._backoff = 0.0  # never back into what lies behind
         if self._backoff > 0.0:
             self._backoff -= dt
             return self._backoff_cmd
         v, omega = self.band.command(pose, self._band_xy, obstacle_xy)
-        if v < 0.0:
-            self._backoff, self._backoff_cmd = _BACKOFF_HOLD - dt, (v, omega)
+        if v < 0.0 and self.config.roll_guard:
+            self._backoff, self._backoff_cmd = _BACKOFF_HOLD - dt, (v, 0.0)
         return v, omega
 
     def _held_in_place(self, robot_xy: np.ndarray, dt: float) -> bool:

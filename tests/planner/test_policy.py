@@ -166,18 +166,27 @@ def test_a_back_off_is_held_for_half_a_second():
     # A point at the bumper: the band backs off. The next ticks keep backing off even once
     # the point is gone (a one-tick back-off used to surge forward into the obstacle).
     pose = (1.5, 3.05, 0.0)
-    policy = ExplorationPolicy(PlannerConfig(utility="paper"))
+    policy = ExplorationPolicy(PlannerConfig(utility="paper", roll_guard=True))
     policy.plan(east_unknown_belief(), pose, energy_left=100.0)
-    v0, w0 = policy.control(pose, np.array([[1.82, 3.05]]), dt=0.1)
+    v0, _ = policy.control(pose, np.array([[1.82, 3.05]]), dt=0.1)
     assert v0 < 0.0
     held = [policy.control(pose, np.zeros((0, 2)), dt=0.1) for _ in range(6)]
-    assert all(cmd == (v0, w0) for cmd in held[:4])
+    assert all(cmd == (v0, 0.0) for cmd in held[:4])  # straight back
     assert held[-1][0] > 0.0  # after 0.5 s it drives on
+    # A point just behind the body ends the held back-off at once.
+    policy.control(pose, np.array([[1.82, 3.05]]), dt=0.1)
+    v, _ = policy.control(pose, np.array([[1.5 - 0.35, 3.05]]), dt=0.1)
+    assert v >= 0.0
+    # Without the guard (the default) a back-off lasts one tick.
+    plain = ExplorationPolicy(PlannerConfig(utility="paper"))
+    plain.plan(east_unknown_belief(), pose, energy_left=100.0)
+    assert plain.control(pose, np.array([[1.82, 3.05]]), dt=0.1)[0] < 0.0
+    assert plain.control(pose, np.zeros((0, 2)), dt=0.1)[0] > 0.0
 
 
 def test_a_wheel_climbing_tilts_the_body_and_the_robot_backs_off_straight():
     pose = (1.5, 3.05, 0.0)
-    policy = ExplorationPolicy(PlannerConfig(utility="paper"))
+    policy = ExplorationPolicy(PlannerConfig(utility="paper", roll_guard=True))
     policy.plan(east_unknown_belief(), pose, energy_left=100.0)
     level = math.radians(2.0)
     v, _ = policy.control(pose, np.zeros((0, 2)), dt=0.1, tilt=level)
@@ -189,6 +198,6 @@ def test_a_wheel_climbing_tilts_the_body_and_the_robot_backs_off_straight():
     v, w = policy.control(pose, np.zeros((0, 2)), dt=0.1, tilt=level + math.radians(6.8))
     assert v < 0.0 and w == 0.0 and policy.tilt_backoffs == 1
     # Without a tilt (a stack with no IMU) nothing changes.
-    blind = ExplorationPolicy(PlannerConfig(utility="paper"))
+    blind = ExplorationPolicy(PlannerConfig(utility="paper", roll_guard=True))
     blind.plan(east_unknown_belief(), pose, energy_left=100.0)
     assert blind.control(pose, np.zeros((0, 2)), dt=0.1)[0] > 0.0
