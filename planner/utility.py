@@ -361,6 +361,20 @@ def territory_mask(
     return np.argmin(d2, axis=0) == own
 
 
+def territory_masks(
+    grid: GridMap, starts_xy: np.ndarray, balanced: bool = False
+) -> list[np.ndarray]:
+    """Return every start's `territory_mask`, the split computed once for the whole team."""
+    starts = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
+    d2 = _start_distances(grid, starts)
+    if balanced:
+        d = np.sqrt(d2)
+        owner = np.argmin(d - balanced_weights(d)[:, None, None], axis=0)
+    else:
+        owner = np.argmin(d2, axis=0)
+    return [owner == i for i in range(starts.shape[0])]
+
+
 def _start_distances(grid: GridMap, starts: np.ndarray) -> np.ndarray:
     """Return float ``[N, H, W]``: squared metres from every cell centre to every start."""
     centres = grid.cell_to_world(np.stack(np.indices(grid.shape), axis=-1))

@@ -17,7 +17,7 @@ import numpy as np
 
 from planner.config import PlannerConfig
 from planner.policy import ExplorationPolicy
-from planner.utility import Belief, territory_mask
+from planner.utility import Belief, territory_masks
 from predictor import metrics, registry
 from testbed.core.config import ConfigError, check_choice, check_range, to_dict
 from testbed.core.runio import SUMMARY, MetricsLog, StagedRun, write_json_atomic
@@ -169,12 +169,11 @@ class Trial:
         self.policies = [ExplorationPolicy(planner_cfg) for _ in range(cfg.robots)]
         g = self.terrain.grid
         starts_xy = np.array([p[:2] for p in self.starts])
-        self.territories: list[np.ndarray | None] = [
-            territory_mask(g, starts_xy, i, balanced=planner_cfg.territory == "balanced")
+        self.territories: list[np.ndarray | None] = (
+            list(territory_masks(g, starts_xy, balanced=planner_cfg.territory == "balanced"))
             if planner_cfg.territory != "none" and cfg.robots > 1
-            else None
-            for i in range(cfg.robots)
-        ]
+            else [None] * cfg.robots
+        )
         self.predictor = registry.make(
             cfg.predictor,
             self.terrain.grid,

@@ -205,9 +205,16 @@ def test_balanced_territories_give_starts_set_down_together_equal_shares():
     masks = [territory_mask(grid, starts, i, balanced=True) for i in range(3)]
     assert (np.sum(masks, axis=0) == 1).all()
     assert np.allclose([m.mean() for m in masks], 1 / 3, atol=0.01)
-    # The same starts give the same split (every robot computes it alone).
+    # The same starts give the same split (every robot computes it alone), and the team's
+    # split computed at once is the robots' own.
     again = territory_mask(grid, starts, 0, balanced=True)
     assert (again == masks[0]).all()
+    from planner.utility import territory_masks
+
+    for balanced in (False, True):
+        team = territory_masks(grid, starts, balanced=balanced)
+        own = [territory_mask(grid, starts, i, balanced=balanced) for i in range(3)]
+        assert all((a == b).all() for a, b in zip(team, own, strict=True))
     assert PlannerConfig(territory="balanced").territory == "balanced"
 
 
