@@ -145,6 +145,14 @@ def _points_near(points: np.ndarray, band: np.ndarray, margin: float) -> np.ndar
     return points[keep]
 
 
+def body_frame(points: np.ndarray, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(forward, lateral)`` metres of world `points` ``[M, 2]`` in the body frame of
+    the pose ``(x, y, yaw)`` (lateral positive to the left)."""
+    dx, dy = points[:, 0] - x, points[:, 1] - y
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
 class ElasticBand:
     """Elastic-band deformation of the global path plus a (v, omega) tracking controller."""
 
@@ -215,10 +223,7 @@ class ElasticBand:
         points = np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2)
         if points.size == 0:
             return 1.0, 0.0
-        dx, dy = points[:, 0] - x, points[:, 1] - y
-        c, s = math.cos(yaw), math.sin(yaw)
-        forward = c * dx + s * dy
-        lateral = -s * dx + c * dy
+        forward, lateral = body_frame(points, x, y, yaw)
         lane = (forward > 0.0) & (np.abs(lateral) <= _HALF_WIDTH)
         if not lane.any():
             return 1.0, 0.0

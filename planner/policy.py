@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from planner.config import PlannerConfig
-from planner.elastic_band import ElasticBand
+from planner.elastic_band import _BACKOFF_SPEED, ElasticBand, body_frame
 from planner.frontiers import find_frontiers
 from planner.utility import (
     Belief,
@@ -43,7 +43,6 @@ _BACKOFF_HOLD = 0.5
 # backs off straight: a wheel climbing an obstacle beside the lane (which the bumper lane
 # does not see) tilts the body 5-7 degrees per 0.1 s tick; driving over terrain, under 1.
 _TILT_RISE = math.radians(3.0)
-_TILT_BACKOFF_SPEED = 0.15  # m/s, as the band's back-off
 
 
 _BODY_POINTS = 12  # points on the circle that stands for a teammate's body
@@ -63,7 +62,7 @@ def teammate_points(hits_xy: np.ndarray, radius: float) -> np.ndarray:
 
 _REAR_EXTENT = 0.30  # m, centre to rear bumper (the Jackal is symmetric; cf. the front's)
 _REAR_MARGIN = 0.08  # m behind the rear bumper within which a point ends a held back-off
-_HALF_WIDTH = 0.30  # m, half of the lane behind the body a held back-off keeps clear
+_REAR_HALF_WIDTH = 0.30  # m, half of the lane behind the body a held back-off keeps clear
 
 
 def _rear_blocked(pose: tuple[float, float, float], obstacle_xy: np.ndarray) -> bool:
@@ -71,11 +70,9 @@ def _rear_blocked(pose: tuple[float, float, float], obstacle_xy: np.ndarray) -> 
     points = np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2)
     if points.size == 0:
         return False
-    dx, dy = points[:, 0] - pose[0], points[:, 1] - pose[1]
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    behind = -(c * dx + s * dy)
-    lateral = -s * dx + c * dy
-    lane = (behind > 0.0) & (np.abs(lateral) <= _HALF_WIDTH)
+    forward, lateral = body_frame(points, pose[0], pose[1], pose[2])
+    behind = -forward
+    lane = (behind > 0.0) & (np.abs(lateral) <= _REAR_HALF_WIDTH)
     return bool(lane.any() and behind[lane].min() <= _REAR_EXTENT + _REAR_MARGIN)
 
 
@@ -316,7 +313,7 @@ class ExplorationPolicy:
         )
         if climbing:
             self._tilt_backoffs += 1
-            self._backoff, self._backoff_cmd = _BACKOFF_HOLD, (-_TILT_BACKOFF_SPEED, 0.0)
+            self._backoff, self._backoff_cmd = _BACKOFF_HOLD, (-_BACKOFF_SPEED, 0.0)
         if self._backoff > 0.0 and _rear_blocked(pose, obstacle_xy):
             self._backoff = 0.0  # never back into what lies behind
         if self._backoff > 0.0:

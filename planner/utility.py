@@ -354,11 +354,7 @@ def territory_mask(
     starts = np.asarray(starts_xy, dtype=np.float64).reshape(-1, 2)
     if not 0 <= own < starts.shape[0]:
         raise ValueError(f"territory_mask: own = {own} is not an index of {starts.shape[0]} starts")
-    d2 = _start_distances(grid, starts)
-    if balanced:
-        d = np.sqrt(d2)
-        return np.argmin(d - balanced_weights(d)[:, None, None], axis=0) == own
-    return np.argmin(d2, axis=0) == own
+    return territory_masks(grid, starts, balanced)[own]
 
 
 def territory_masks(
@@ -445,11 +441,7 @@ def evaluate_goal(
     path = grid_path(
         cells, belief.heights, belief.resolution, config.distance_cost, config.climb_cost
     )
-    rows, cols = belief.shape
-    diagonal = math.hypot(rows, cols)
-    trav = float(belief.heights[cells[:, 0], cells[:, 1]].astype(np.float64).sum())
-    t_norm = trav / (belief.z_max * diagonal)
-    d_norm = path.length_m / (belief.resolution * diagonal)
+    trav, t_norm, d_norm = _path_terms(belief, cells, path)
     if config.utility == "visibility":
         if sweep is None:
             sweep = sweep_gain(belief, config, energy_left)
@@ -464,6 +456,13 @@ def evaluate_goal(
     return Candidate(
         goal, info, trav, path.length_m, t_norm, d_norm, path.cost, utility, path, frontier_size
     )
+
+
+def _path_terms(belief: Belief, cells: np.ndarray, path: GridPath) -> tuple[float, float, float]:
+    """Return Eq. 17's ``(T in m, T_norm, D_norm)`` of the path through `cells`."""
+    diagonal = math.hypot(*belief.shape)
+    trav = float(belief.heights[cells[:, 0], cells[:, 1]].astype(np.float64).sum())
+    return trav, trav / (belief.z_max * diagonal), path.length_m / (belief.resolution * diagonal)
 
 
 def _sweep_score(
@@ -599,16 +598,14 @@ def evaluate_lane(
         sweep = sweep_gain(belief, config, energy_left)
     goal = (int(seg[-1, 0]), int(seg[-1, 1]))
     info, utility = _sweep_score(belief, cells, spent, path, goal, config, sweep, energy_left)
-    rows, cols = belief.shape
-    diagonal = math.hypot(rows, cols)
-    trav = float(belief.heights[cells[:, 0], cells[:, 1]].astype(np.float64).sum())
+    trav, t_norm, d_norm = _path_terms(belief, cells, path)
     return Candidate(
         goal,
         info,
         trav,
         path.length_m,
-        trav / (belief.z_max * diagonal),
-        path.length_m / (belief.resolution * diagonal),
+        t_norm,
+        d_norm,
         path.cost,
         utility,
         path,

@@ -288,7 +288,8 @@ class RobotStack:
                 if frame is None:
                     continue
                 self.stats["scans"] += 1
-                if self.stats["tipped_at"] is None and self._tilt(stamp) > self.cfg.sim.tip_angle:
+                tilt = self._tilt(stamp)
+                if self.stats["tipped_at"] is None and tilt > self.cfg.sim.tip_angle:
                     # As the testbed's own mapper does: a rolled-over robot's LiDAR no longer
                     # scans the plane it maps, so its map stays as it was when it fell.
                     self.stats["tipped_at"] = (stamp - self.t0_ns) * 1e-9
@@ -308,9 +309,7 @@ class RobotStack:
                     self.policy = self._planning.result()  # re-raises a planner error
                     self._planning = None
                 points, mates = frame.control_points(self.cfg.planner.teammate_body)
-                v, w = self.policy.control(
-                    pose, points, self.dt, teammate_xy=mates, tilt=self._tilt(stamp)
-                )
+                v, w = self.policy.control(pose, points, self.dt, teammate_xy=mates, tilt=tilt)
                 t = messages.seconds(msg.header.stamp)
                 if self.stack.stamped:
                     self.pub_cmd.publish(
