@@ -184,7 +184,7 @@ class ExplorationPolicy:
         frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
         skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
         candidates = evaluate_frontiers(
-            belief, frontiers, start, cfg, energy_left, field=field, skip_near=skip, sweep=sweep
+            belief, frontiers, start, cfg, energy_left, field, skip, sweep, best_only=True
         )
         held = None
         if self._goal is not None and self._goal.lane is not None and sweeping:

@@ -427,12 +427,14 @@ def evaluate_goal(
     density: np.ndarray | None = None,
     sweep: SweepGain | None = None,
     energy_left: float | None = None,
+    bar: float = -math.inf,
 ) -> Candidate | None:
     """Return the `Candidate` for `goal` on `field`, or None if unreachable within the field.
 
     `config.utility` picks the score: Eq. 15-17 (``paper``; `density` is Eq. 16's integrand,
     computed when None) or gain per energy (``visibility``; `sweep` computed when None, gain
-    counted along the part of the path `energy_left` pays for).
+    counted along the part of the path `energy_left` pays for). Under ``visibility`` a goal
+    whose utility provably falls below `bar` is not ray-cast and gives None.
     """
     goal = (int(goal[0]), int(goal[1]))
     cells = field.path_to(goal)
@@ -446,7 +448,10 @@ def evaluate_goal(
         if sweep is None:
             sweep = sweep_gain(belief, config, energy_left)
         spent = field.cost[cells[:, 0], cells[:, 1]]
-        info, utility = _sweep_score(belief, cells, spent, path, goal, config, sweep, energy_left)
+        scored = _sweep_score(belief, cells, spent, path, goal, config, sweep, energy_left, bar)
+        if scored is None:
+            return None
+        info, utility = scored
     else:
         if density is None:
             density = belief.info_density()
@@ -474,8 +479,10 @@ def _sweep_score(
     config: PlannerConfig,
     sweep: SweepGain,
     energy_left: float | None,
-) -> tuple[float, float]:
-    """Return ``(gain in m^2, gain / (energy + rate_offset))`` of driving `cells`.
+    bar: float = -math.inf,
+) -> tuple[float, float] | None:
+    """Return ``(gain in m^2, gain / (energy + rate_offset))`` of driving `cells`, or None
+    when even `SweepGain.upper_bound` of the gain gives a utility below `bar` (no ray cast).
 
     `spent` ``[N]`` is the energy from the start to each cell of the path; only the cells the
     budget `energy_left` pays for are seen.
@@ -485,11 +492,15 @@ def _sweep_score(
     if paid.shape[0] == 0:
         paid = cells[:1]
     views = viewpoints(paid, config.view_step / belief.resolution)
+    denominator = min(path.cost, budget) + config.rate_offset + 1e-9
+    if bar > -math.inf and sweep.potential is None:
+        if sweep.upper_bound(views) / denominator < bar:
+            return None
     info = sweep.gain(views)
     value = info
     if sweep.potential is not None and paid.shape[0] == cells.shape[0]:
         value += config.potential_weight * float(sweep.potential[goal])
-    return info, value / (min(path.cost, budget) + config.rate_offset + 1e-9)
+    return info, value / denominator
 
 
 def lane_axis(shape: tuple[int, int]) -> int:
@@ -552,9 +563,11 @@ def evaluate_lane(
     config: PlannerConfig,
     sweep: SweepGain | None = None,
     energy_left: float | None = None,
+    bar: float = -math.inf,
 ) -> Candidate | None:
     """Return the `Candidate` of sweeping lane `lane` ``(axis, index)`` from position `entry`
-    to `end`, or None when its entry is unreachable.
+    to `end`, or None when its entry is unreachable (or its utility provably falls below
+    `bar`, as in `evaluate_goal`).
 
     The path is the minimum-energy path to the entry cell, then the lane's cells to `end`,
     cut before the first blocked or unreachable one. A robot already beside the run (within
@@ -597,7 +610,10 @@ def evaluate_lane(
     if sweep is None:
         sweep = sweep_gain(belief, config, energy_left)
     goal = (int(seg[-1, 0]), int(seg[-1, 1]))
-    info, utility = _sweep_score(belief, cells, spent, path, goal, config, sweep, energy_left)
+    scored = _sweep_score(belief, cells, spent, path, goal, config, sweep, energy_left, bar)
+    if scored is None:
+        return None
+    info, utility = scored
     trav, t_norm, d_norm = _path_terms(belief, cells, path)
     return Candidate(
         goal,
@@ -624,6 +640,7 @@ def evaluate_frontiers(
     field: CostField | None = None,
     skip_near: np.ndarray | None = None,
     sweep: SweepGain | None = None,
+    best_only: bool = False,
 ) -> list[Candidate]:
     """Return reachable, affordable frontier candidates sorted by utility, best first.
 
@@ -634,6 +651,11 @@ def evaluate_frontiers(
     `max_candidates` cheapest in path energy (larger cluster first on ties) are scored.
     With the visibility utility a goal beyond the budget stays a candidate: the robot spends
     what is left on the way, and only the part of the path it pays for counts.
+
+    `best_only` (visibility utility): a candidate whose gain bound (`SweepGain.upper_bound`)
+    cannot beat the best one scored before it is dropped without ray casting. The first
+    candidate returned is the same as without it (the policy uses only that one); the rest
+    of the list is a subset.
     """
     sweeping = config.utility == "visibility"
     if field is None:
@@ -661,23 +683,31 @@ def evaluate_frontiers(
     chosen = options[: config.max_candidates]
     if sweeping and config.deep_goals:
         chosen += [(0.0, 0, g, 0) for g in deep_goals(belief, field, allowed, config)]
+    pruning = sweeping and best_only
+    bar = -math.inf  # a later candidate must beat the best so far to come first
     candidates = []
     for _, _, goal, size in chosen:
         candidate = evaluate_goal(
-            belief, field, goal, config, size, density, sweep=sweep, energy_left=energy_left
+            belief, field, goal, config, size, density, sweep, energy_left, bar
         )
         if candidate is None:
             continue
         if sweeping and candidate.info > 0 or not sweeping and candidate.cost <= budget:
             candidates.append(candidate)
+            if pruning:
+                bar = max(bar, candidate.utility)
     if sweeping and config.lanes != "off":
         lanes = []
+        if config.lanes == "first":
+            bar = -math.inf  # lane sweeps compete only among themselves
         for axis, index, entry, end in lane_runs(belief, field, allowed, config):
             candidate = evaluate_lane(
-                belief, field, (axis, index), entry, end, config, sweep, energy_left
+                belief, field, (axis, index), entry, end, config, sweep, energy_left, bar
             )
             if candidate is not None and candidate.info > 0:
                 lanes.append(candidate)
+                if pruning:
+                    bar = max(bar, candidate.utility)
         if config.lanes == "first" and lanes:
             candidates = lanes
         else:

@@ -54,6 +54,15 @@ def ray_table(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
     return targets, table
 
 
+@lru_cache(maxsize=16)
+def _disc(radius_cells: float) -> np.ndarray:
+    """Return a bool ``[2r + 1, 2r + 1]`` disc, r = floor(radius): `ray_table`'s targets and
+    the origin (what `visible` can return around a viewpoint)."""
+    r = int(math.floor(radius_cells))
+    rr, cc = np.mgrid[-r : r + 1, -r : r + 1]
+    return rr**2 + cc**2 <= radius_cells**2
+
+
 @lru_cache(maxsize=32)
 def _flat_table(radius_cells: float, cols: int) -> tuple[np.ndarray, np.ndarray, int]:
     """Return `ray_table`'s offsets flattened for a grid of `cols` columns.
@@ -173,6 +182,32 @@ class SweepGain:
             hit = visible(self.occluders, (int(cell[0]), int(cell[1])), self.radius, self._positive)
             self._cache[key] = hit
         return hit
+
+    def upper_bound(self, views: np.ndarray) -> float:
+        """Return a bound (m^2) that `gain(views)` cannot exceed, without casting a ray.
+
+        It is the weight of the union of the viewpoints' sensing discs, as if nothing
+        occluded: every cell `seen_from` a viewpoint lies in its disc. A small relative slack
+        keeps the bound above the gain's own rounding.
+        """
+        views = np.asarray(views, dtype=np.int64).reshape(-1, 2)
+        if views.shape[0] == 0:
+            return 0.0
+        disc = _disc(self.radius)
+        r = disc.shape[0] // 2
+        rows, cols = self.weights.shape
+        top, left = max(0, int(views[:, 0].min()) - r), max(0, int(views[:, 1].min()) - r)
+        bottom = min(rows, int(views[:, 0].max()) + r + 1)
+        right = min(cols, int(views[:, 1].max()) + r + 1)
+        union = np.zeros((bottom - top, right - left), dtype=bool)
+        for vr, vc in views.tolist():
+            r0, r1 = max(top, vr - r), min(bottom, vr + r + 1)
+            c0, c1 = max(left, vc - r), min(right, vc + r + 1)
+            union[r0 - top : r1 - top, c0 - left : c1 - left] |= disc[
+                r0 - vr + r : r1 - vr + r, c0 - vc + r : c1 - vc + r
+            ]
+        inside = self.weights[top:bottom, left:right]
+        return float(inside[union].sum()) * self.cell_area * (1.0 + 1e-6) + 1e-12
 
     def gain(self, views: np.ndarray) -> float:
         """Return the summed weight (m^2) of the union of cells seen from the `views` cells."""

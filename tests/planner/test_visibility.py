@@ -67,6 +67,59 @@ def test_gain_counts_unobserved_cells_once_in_square_metres():
     assert sweep.gain(np.array([[20, 2]])) == 0.0
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_upper_bound_is_never_below_the_gain_and_exact_without_occluders(seed):
+    rng = np.random.default_rng(seed)
+    weights = rng.random((60, 45)) * (rng.random((60, 45)) < 0.6)
+    occ = rng.random((60, 45)) < 0.08
+    for occluders in (occ, np.zeros_like(occ)):
+        sweep = SweepGain(weights, occluders, 9.5, RES**2)
+        for _ in range(30):
+            views = rng.integers(0, [60, 45], size=(int(rng.integers(1, 6)), 2))
+            bound, gain = sweep.upper_bound(views), sweep.gain(views)
+            assert bound >= gain
+            if not occluders.any():
+                # Unoccluded, the bound is the gain plus the viewpoint cells themselves.
+                own = weights[views[:, 0], views[:, 1]].sum() * RES**2
+                assert gain <= bound <= gain + own + 1e-5
+
+
+def _speed_belief(seed: int) -> Belief:
+    rng = np.random.default_rng(seed)
+    n = 90
+    obstacles = rng.random((n, n)) < 0.03
+    rr, cc = np.mgrid[0:n, 0:n]
+    observed = np.zeros((n, n), dtype=bool)
+    for r, c in rng.integers(10, n - 10, size=(6, 2)):
+        observed |= (rr - r) ** 2 + (cc - c) ** 2 <= 15**2
+    image = (0.2 * rng.random((n, n))).astype(np.float32)
+    image[obstacles] = 1.0  # walls, seen or predicted
+    return Belief(image, observed, RES)
+
+
+@pytest.mark.parametrize("lanes", ["off", "also", "first"])
+def test_best_only_returns_the_same_best_candidate_and_casts_fewer_rays(lanes):
+    cfg = PlannerConfig(utility="visibility", sensor_range=1.5, robot_radius=0.0, lanes=lanes)
+    dropped = 0
+    for seed in range(4):
+        belief = _speed_belief(seed)
+        free = np.argwhere(belief.observed & ~belief.obstacles)
+        for k, pick in enumerate(np.random.default_rng(seed).integers(len(free), size=3)):
+            start = tuple(int(v) for v in free[pick])
+            energy = None if k == 0 else 2.0 + 3.0 * k
+            field = cost_field(belief, start, cfg, energy)
+            frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
+            full = evaluate_frontiers(belief, frontiers, start, cfg, energy, field)
+            fast = evaluate_frontiers(belief, frontiers, start, cfg, energy, field, best_only=True)
+            assert bool(full) == bool(fast)
+            if full:
+                a, b = full[0], fast[0]
+                assert (a.goal, a.utility, a.lane, a.via) == (b.goal, b.utility, b.lane, b.via)
+                assert {c.goal for c in fast} <= {c.goal for c in full}
+            dropped += len(full) - len(fast)
+    assert dropped > 0
+
+
 def test_viewpoints_keep_both_ends_and_the_spacing():
     cells = np.stack([np.zeros(21, int), np.arange(21)], axis=1)
     views = viewpoints(cells, 5.0)
