@@ -90,27 +90,28 @@ class PlannerConfig:
     about its sensing range around where it drove, and explores on near where it was last
     heard; > 0 and <= 20."""
 
-    territory: Territory = "starts"
-    """Split the world among the team before any radio contact (visibility utility).
-    ``"starts"`` (default): every robot knows the team's start positions (the deployment
-    plan, as a team is set down) and weights the unobserved cells nearer a teammate's start
-    than its own by `territory_weight`, so robots that have not met yet do not sweep the same
-    ground. Needs no radio; a robot alone, or one without the plan (the bridge), plans as
-    with ``"none"``. ``"none"``: a robot knows of its teammates only through the
-    trajectories it received (the behaviour before session 6). ``"budget"``: the same
-    territories, but a robot whose own unobserved territory is smaller than what its
-    remaining energy could sweep (energy left / `distance_cost` x 2 x the sensing radius,
-    in m^2) raises the teammates' weight from `territory_weight` towards 1 in proportion
-    to the shortfall, so a robot set down in a small territory (random start layouts) does
-    not spend its budget on slivers of it while fresh ground lies next door.
-    ``"balanced"``: territories of equal area from the same plan, an additively weighted
-    Voronoi diagram of the starts whose weights give every robot 1/N of the world
-    (`planner.utility.balanced_weights`), so starts set down close together or at an edge
-    do not leave one robot a sliver (docs/results.md, the sweep-limit section)."""
+    territory: Territory = "balanced"
+    """Split the world among the team before any radio contact (visibility utility). ``"starts"``
+    (the default up to session 14): every robot knows the team's start positions (the
+    deployment plan, as a team is set down) and weights the unobserved cells nearer a
+    teammate's start than its own by `territory_weight`, so robots that have not met yet do
+    not sweep the same ground. Needs no radio; a robot alone, or one without the plan (the
+    bridge), plans as with ``"none"``. ``"none"``: a robot knows of its teammates only
+    through the trajectories it received (the behaviour before session 6). ``"budget"``: the
+    same territories, but a robot whose own unobserved territory is smaller than what its
+    remaining energy could sweep (energy left / `distance_cost` x 2 x the sensing radius, in
+    m^2) raises the teammates' weight from `territory_weight` towards 1 in proportion to the
+    shortfall, so a robot set down in a small territory (random start layouts) does not
+    spend its budget on slivers of it while fresh ground lies next door. ``"balanced"``
+    (default since session 15): territories of equal area from the same plan, an additively
+    weighted Voronoi diagram of the starts whose weights give every robot 1/N of the world
+    (`planner.utility.balanced_weights`), so starts set down close together or at an edge do
+    not leave one robot a sliver (docs/results.md, the sweep-limit section)."""
 
     territory_weight: float = 0.3
-    """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``
-    or ``"budget"``); in [0, 1]: 1 ignores territories, 0 never explores a teammate's."""
+    """Weight kept by unobserved cells in a teammate's territory (`territory` ``"starts"``,
+    ``"budget"`` or ``"balanced"``); in [0, 1]: 1 ignores territories, 0 never explores a
+    teammate's."""
 
     teammate_body: float = 0.3
     """Radius in metres of the disc a LiDAR return from a teammate stands for in the local
@@ -140,10 +141,11 @@ class PlannerConfig:
     believed height (the image reads it as z_max); only observed obstacles block. For
     predictors whose obstacles are often wrong (docs/results.md)."""
 
-    rate_offset: float = 0.3
+    rate_offset: float = 0.0
     """Energy units added to a candidate's path energy in the visibility utility's
-    gain / (energy + rate_offset), so a near goal with a sliver of gain does not win by its
-    tiny cost alone; >= 0 and <= 100."""
+    gain / (energy + rate_offset); larger values favour far goals with large gains over
+    near ones; >= 0 and <= 100. 0 since session 15 (0.3 before): the pure gain per energy
+    covered more against the sweep limit (docs/results.md)."""
 
     potential_weight: float = 0.0
     """Visibility utility: weight of a goal's *potential*, the value of the unobserved cells
@@ -178,15 +180,15 @@ class PlannerConfig:
     deep_rings: int = 3
     """Rings of deep goals at path energies of 1 .. this many sensing ranges; 1 to 20."""
 
-    lanes: Lanes = "off"
+    lanes: Lanes = "also"
     """Visibility utility: lane sweeps, a lawnmower's moves offered to the greedy choice. The
     world is cut into parallel lanes along its longer side, as many as a swath of 2 x the
     sensing radius needs to cover it (3 m apart for 1.5 m on 15 or 30 m, the first 1.5 m
     from the edge), and every run of unobserved, reachable cells at least `goal_spacing`
     long on a lane's centre line offers two candidates: enter it at one end by the
-    minimum-energy path, then drive the lane to the other end. ``"off"`` (default): none.
-    ``"also"``: lane sweeps compete with the frontier and deep goals (about 24 ms more per
-    planning cycle on 150 x 150, `benchmarks/planner_speed.py`).
+    minimum-energy path, then drive the lane to the other end. ``"off"`` (the default up to
+    session 14): none. ``"also"`` (default since session 15): lane sweeps compete with the
+    frontier and deep goals.
     ``"first"``: while any lane sweep sees something only lane sweeps are scored, then the
     frontier goals."""
 
@@ -239,9 +241,10 @@ class PlannerConfig:
     lookahead: float = 0.5
     """Distance in metres from the robot of the band point the controller steers to; > 0."""
 
-    replan_improvement: float = 0.1
+    replan_improvement: float = 0.3
     """A new goal replaces the held one only if its utility beats the held goal's by this
-    fraction of the held utility's magnitude (dimensionless); 0 to 10."""
+    fraction of the held utility's magnitude (dimensionless); 0 to 10. 0.3 since session 15
+    (0.1 before)."""
 
     stuck_timeout: float = 6.0
     """Seconds without 0.2 m of progress toward the held goal after which it is abandoned

@@ -221,7 +221,8 @@ def test_potential_weight_prefers_a_goal_beside_large_unseen_ground():
     # a 1 x 5-cell sliver just east of it (row 10, columns 8-12) and a block of columns
     # 30-40 far east. Without the potential the sliver, close and cheap, wins on gain per
     # energy; with potential_weight 1 a goal at the block wins, because much more unseen
-    # ground lies around it.
+    # ground lies around it. (With rate_offset 0 the sliver's gain per energy is too high for
+    # any weight: the option was measured, and dropped, under rate_offset 0.3.)
     observed = np.ones((21, 41), dtype=bool)
     observed[10, 8:13] = False
     observed[:, 30:] = False
@@ -229,7 +230,9 @@ def test_potential_weight_prefers_a_goal_beside_large_unseen_ground():
     frontiers = find_frontiers(belief.observed, belief.obstacles, 1)
     picks = {}
     for w in (0.0, 1.0):
-        cfg = PlannerConfig(robot_radius=0.0, potential_weight=w, deep_goals=False, lanes="off")
+        cfg = PlannerConfig(
+            robot_radius=0.0, potential_weight=w, deep_goals=False, lanes="off", rate_offset=0.3
+        )
         best = evaluate_frontiers(belief, frontiers, (10, 5), cfg)[0]
         picks[w] = best.goal
     assert 7 <= picks[0.0][1] <= 13  # the sliver
