@@ -1,7 +1,10 @@
 """Time one planning cycle (frontiers + utility + Dijkstra/A*) and A* alone.
 
 Both utilities are timed: ``paper`` (Eq. 15-17) and ``visibility`` (LiDAR ray casting along
-each candidate path, with a 1.5 m sensing range as in the trials).
+each candidate path, with a 1.5 m sensing range as in the trials), and ``visibility`` without
+the lane sweeps (``visibility-no-lanes``, the default up to session 14). ``utility_ms`` scores
+every candidate (`evaluate_frontiers`); ``plan_cycle_ms`` is the policy's cycle, which asks
+for the best candidate only and skips those whose gain bound cannot beat it.
 
 Synthetic worlds: smooth seeded heights (Gaussian-filtered noise, a Diamond-square stand-in),
 blob obstacles, a partially observed mask (sensor discs along a random walk) and a received
@@ -43,7 +46,14 @@ from testbed.core.runio import write_json_atomic
 CASES = (("15m-0.1m", 150, 0.1), ("15m-224", 224, 15.0 / 224), ("30m-450", 450, 30.0 / 450))
 SENSOR_RANGE = 3.0  # m, radius of each observed disc along the walk
 LIDAR_RANGE = 1.5  # m, the trials' sensing range the visibility utility casts to
-UTILITIES = ("paper", "visibility")
+# Planner variants timed: the two utilities on today's defaults, and the visibility utility
+# without lane sweeps (the default up to session 14), so the cost of the lanes is a ratio
+# measured in the same run.
+VARIANTS = {
+    "paper": {"utility": "paper"},
+    "visibility": {"utility": "visibility"},
+    "visibility-no-lanes": {"utility": "visibility", "lanes": "off"},
+}
 TARGET_CYCLE_MS = 50.0  # per robot on 150 x 150
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "planner_speed.json"
 
@@ -146,8 +156,8 @@ def timed(fn: Callable[[], object], repeats: int) -> tuple[float, object]:
 
 
 def bench_case(name: str, n: int, resolution: float, repeats: int, utility: str) -> dict:
-    """Return the timings (ms) and sizes of one synthetic world under one utility."""
-    cfg = PlannerConfig(utility=utility, sensor_range=LIDAR_RANGE)
+    """Return the timings (ms) and sizes of one synthetic world under one `VARIANTS` entry."""
+    cfg = PlannerConfig(sensor_range=LIDAR_RANGE, **VARIANTS[utility])
     belief, start = synthetic_world(n, resolution, seed=n)
     pose = (*belief.grid.cell_to_world(np.asarray(start)), 0.0)
     row: dict = {"case": name, "utility": utility, "cells": f"{n}x{n}", "resolution_m": resolution}
@@ -211,7 +221,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = [
         bench_case(name, n, res, args.repeats, utility)
-        for utility in UTILITIES
+        for utility in VARIANTS
         for name, n, res in CASES
     ]
     cols = [
