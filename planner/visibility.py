@@ -58,9 +58,12 @@ def ray_table(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
 def _disc(radius_cells: float) -> np.ndarray:
     """Return a bool ``[2r + 1, 2r + 1]`` disc, r = floor(radius): `ray_table`'s targets and
     the origin (what `visible` can return around a viewpoint)."""
+    targets, _ = ray_table(radius_cells)
     r = int(math.floor(radius_cells))
-    rr, cc = np.mgrid[-r : r + 1, -r : r + 1]
-    return rr**2 + cc**2 <= radius_cells**2
+    disc = np.zeros((2 * r + 1, 2 * r + 1), dtype=bool)
+    disc[targets[:, 0] + r, targets[:, 1] + r] = True
+    disc[r, r] = True
+    return disc
 
 
 @lru_cache(maxsize=32)

@@ -170,7 +170,7 @@ class Trial:
         g = self.terrain.grid
         starts_xy = np.array([p[:2] for p in self.starts])
         self.territories: list[np.ndarray | None] = (
-            list(territory_masks(g, starts_xy, balanced=planner_cfg.territory == "balanced"))
+            territory_masks(g, starts_xy, balanced=planner_cfg.territory == "balanced")
             if planner_cfg.territory != "none" and cfg.robots > 1
             else [None] * cfg.robots
         )

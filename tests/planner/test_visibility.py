@@ -15,6 +15,7 @@ from planner.utility import (
     evaluate_goal,
     sweep_gain,
     territory_mask,
+    territory_masks,
 )
 from planner.visibility import SweepGain, ray_table, viewpoints, visible, visible_reference
 from testbed.core.maps import GridMap
@@ -262,8 +263,6 @@ def test_balanced_territories_give_starts_set_down_together_equal_shares():
     # split computed at once is the robots' own.
     again = territory_mask(grid, starts, 0, balanced=True)
     assert (again == masks[0]).all()
-    from planner.utility import territory_masks
-
     for balanced in (False, True):
         team = territory_masks(grid, starts, balanced=balanced)
         own = [territory_mask(grid, starts, i, balanced=balanced) for i in range(3)]
