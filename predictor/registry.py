@@ -79,10 +79,19 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "taem": _learned("aem", trajectory=True),
     # The shipped 4CNet pipeline: CMTP tokens -> the map network (map and obstacle decisions
     # in one pass) -> CN. The consistency MPN does not change its prior measurably
-    # (docs/training.md), so it is off by default and selectable as 4cnet-cm.
-    "4cnet": _learned("4cnet", name="4cnet", use_mpn=False),
-    "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False, use_mpn=False),
-    "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False, use_mpn=False),
+    # (docs/training.md), so it is off by default and selectable as 4cnet-cm. Since session
+    # 16 the map network is map_net_ft, the best in the loop (session 11's fine-tune on the
+    # sparse and garden families; Table II in docs/results.md); 4cnet-base keeps map_net.
+    "4cnet": _learned("4cnet", name="4cnet", use_mpn=False, map_net=True, map_stem="map_net_ft"),
+    "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False, use_mpn=False, map_net=True,
+                           map_stem="map_net_ft"),
+    "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False, use_mpn=False,
+                             map_net=True, map_stem="map_net_ft"),
+    # Session 5-15's 4cnet: the map network trained on the sparse D_MT and in-loop samples
+    # (map_net), before fine-tuning; the shipped CN was trained on its maps (4cnet-map).
+    "4cnet-base": _learned("4cnet", name="4cnet-base", use_mpn=False, map_net=True),
+    "4cnet-base-nocn": _learned("4cnet", name="4cnet-base", use_cn=False, use_mpn=False,
+                                map_net=True),
     # Session 4's pipeline: the unet-reg prior and the separate obstacle head (two passes).
     "4cnet-sep": _learned("4cnet", name="4cnet-sep", use_mpn=False, map_net=False),
     # With the consistency MPN sampling the map (mean of the sidecar's samples_default).
@@ -100,14 +109,21 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     # Its no-trajectory-encoder ablation at inference: the encoder sees an empty image.
     "4cnet-traj-noenc": _learned("4cnet", name="4cnet-traj-noenc", use_mpn=False,
                                  map_net=True, map_stem="map_net_traj", blind_encoder=True),
-    # Session 11: 4cnet's map network fine-tuned on two world families (sparse D_MT and the
-    # garden family, `fourcnet train map --finetune`; the CN is 4cnet's). Selectable beside
-    # 4cnet; docs/results.md, "Session 11: a generator family held out from training".
+    # Session 11: 4cnet-base's map network fine-tuned on two world families (sparse D_MT and
+    # the garden family, `fourcnet train map --finetune`; docs/results.md, "Session 11: a
+    # generator family held out from training"). The same pipeline as 4cnet since session
+    # 16; the name stays for the studies and tables that use it.
     "4cnet-ft": _learned("4cnet", name="4cnet-ft", use_mpn=False, map_net=True,
                          map_stem="map_net_ft"),
-    # The map network's own map (no obstacle decisions, no CN): the shipped CN's D_PM.
+    # The map network's own map (no obstacle decisions, no CN): what the CN judges (D_PM,
+    # `fourcnet data predicted --predictor 4cnet-map`); 4cnet-base-map is 4cnet-base's.
     "4cnet-map": _learned(
-        "4cnet", name="4cnet-map", use_cn=False, obstacle_head=False, use_mpn=False, map_net=True
+        "4cnet", name="4cnet-map", use_cn=False, obstacle_head=False, use_mpn=False, map_net=True,
+        map_stem="map_net_ft",
+    ),
+    "4cnet-base-map": _learned(
+        "4cnet", name="4cnet-base-map", use_cn=False, obstacle_head=False, use_mpn=False,
+        map_net=True,
     ),
 }
 

@@ -48,9 +48,10 @@ class TrialConfig:
     budget_energy: float | None = None
     """Explicit per-robot energy budget (Eq. 1 units), overriding `budget`; None = use level."""
     predictor: str = "4cnet"
-    """Map predictor by name: 4cnet (shipped weights: prior, obstacle head, CN), 4cnet-nocn,
-    4cnet-cm (with the consistency MPN), 4cnet-paper, unet-reg, aem, taem, npe, oracle,
-    inpaint, inpaint-ns, db."""
+    """Map predictor by name: 4cnet (shipped weights: CMTP encoder, the fine-tuned map
+    network, CN), 4cnet-nocn, 4cnet-base (the map network before fine-tuning), 4cnet-cm
+    (with the consistency MPN), 4cnet-paper, unet-reg, aem, taem, npe, oracle, inpaint,
+    inpaint-ns, db (`predictor.registry.names()` lists them all)."""
     max_time: float = 600.0
     """Simulated seconds after which the trial stops even if budgets remain."""
     plan_period: float = 2.0

@@ -21,7 +21,7 @@ def fixed_set() -> dict[str, np.ndarray]:
     return {"truth": truth, "mask": mask, "traj": traj, "obs": np.where(mask, truth, 0.0)}
 
 
-SHIPPED = ["unet-reg", "4cnet", "4cnet-ft"]
+SHIPPED = ["unet-reg", "4cnet", "4cnet-base"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -45,7 +45,7 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
 
 @pytest.mark.parametrize(
     "name",
-    ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-sep", "4cnet-paper", "4cnet-ft", "unet-reg",
+    ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-sep", "4cnet-paper", "4cnet-base", "unet-reg",
      "aem", "taem"],
 )
 def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
@@ -65,6 +65,21 @@ def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
     assert s["timers"]["prediction"] > 0
     for r in s["robots"]:
         assert r["energy_used"] <= r["energy_budget"] + 0.15
+
+
+def test_4cnet_is_the_fine_tuned_map_network_and_4cnet_base_the_earlier_one(fixed_set):
+    # Since session 16 4cnet runs map_net_ft (the best in the loop); 4cnet-ft names the same
+    # pipeline, and 4cnet-base keeps map_net.
+    f = fixed_set
+    res = get_preset("small").resolution
+    got = {
+        n: registry.make(n, None, resolution=res, seed=0).predict(f["obs"], f["mask"], f["traj"])
+        for n in ("4cnet", "4cnet-ft", "4cnet-base")
+    }
+    np.testing.assert_array_equal(got["4cnet"].image, got["4cnet-ft"].image)
+    np.testing.assert_array_equal(got["4cnet"].confidence, got["4cnet-ft"].confidence)
+    unobserved = ~f["mask"]
+    assert np.abs(got["4cnet"].image - got["4cnet-base"].image)[unobserved].max() > 0.05
 
 
 def test_shipped_4cnet_beats_unet_reg_on_obstacles_within_5_percent_mse(fixed_set):
