@@ -67,9 +67,12 @@ def test_aem_slides_over_a_30_m_map_without_stretching_it():
     np.testing.assert_array_equal(out.image[mask], obs[mask])
 
 
-def test_shipped_4cnet_takes_the_prior_and_4cnet_cm_samples_the_mpn():
+def test_shipped_4cnet_skips_the_mpn_and_4cnet_cm_samples_it_on_the_prior():
     obs, mask, traj = _maps(2)
-    base = registry.make("4cnet", resolution=0.1)
+    shipped = registry.make("4cnet", resolution=0.1)
+    assert not shipped.use_mpn and shipped.deterministic and shipped.map_net is not None
+    # 4cnet-sep is the unet-reg prior + obstacle head; 4cnet-cm puts the MPN between them.
+    base = registry.make("4cnet-sep", resolution=0.1)
     cm = registry.make("4cnet-cm", resolution=0.1)
     assert not base.use_mpn and base.deterministic and cm.use_mpn and not cm.deterministic
     a, b = base.predict(obs, mask, traj), cm.predict(obs, mask, traj)
