@@ -88,6 +88,8 @@ def end_to_end(names: list[str], b: int, repeats: int, rng: np.random.Generator)
         pred = registry.make(name, None, resolution=0.1)
         if hasattr(pred, "CACHE_ROWS"):
             pred.CACHE_ROWS = 0  # no row or token cache: every call computes everything
+        if hasattr(pred, "WINDOW_CACHE"):
+            pred.WINDOW_CACHE = 0  # nor AEM's window cache (it empties after each level)
         times = []
         for _ in range(repeats + 1):
             t0 = time.perf_counter()
@@ -124,6 +126,9 @@ def in_loop(names: list[str], sim_time: float) -> dict:
             "cache_hit_share": hits / max(1, hits + done),
             "team_coverage": s["team_coverage"],
         }
+        if hasattr(pred, "windows_reused"):  # AEM / T-AEM: windows served by the window cache
+            used = pred.windows_reused + pred.windows_predicted
+            out[name]["window_reuse_share"] = pred.windows_reused / max(1, used)
     return out
 
 
@@ -152,11 +157,15 @@ def main() -> None:
     for n in names:
         print(f"{n:>30} {e2e[1][n]:>9.1f} {e2e[6][n]:>9.1f} {e2e[6][n] / 6:>10.1f}")
     loop = in_loop(["4cnet", "aem", "taem"], args.trial_time)
-    print(f"\n{'30 x 30 m trial':>30} {'ms/robot/cycle':>15} {'cycles':>7} {'cache hits':>11}")
+    print(
+        f"\n{'30 x 30 m trial':>30} {'ms/robot/cycle':>15} {'cycles':>7} {'cache hits':>11} "
+        f"{'windows reused':>15}"
+    )
     for n, r in loop.items():
+        reuse = f"{100 * r['window_reuse_share']:>14.0f}%" if "window_reuse_share" in r else ""
         print(
             f"{n:>30} {r['ms_per_robot_cycle']:>15.1f} {r['planning_cycles']:>7d} "
-            f"{100 * r['cache_hit_share']:>10.0f}%"
+            f"{100 * r['cache_hit_share']:>10.0f}% {reuse}"
         )
     targets = {
         "4cnet_batch1_ms<=50": e2e[1]["4cnet"] <= 50,

@@ -496,12 +496,15 @@ class AEMPredictor(_Learned):
     slides over the whole map at the preset's cell size (a sliding-window method needs no
     outer tiling). Windows that do not overlap any earlier one run together
     (`cascade_levels`: the same result as one at a time), and the robots of a batch go
-    through their cascades in lock step: one batched call per level. Deterministic, so the
-    row cache of `_Learned` applies.
+    through their cascades in lock step: one batched call per level. A window whose input
+    was seen before (in this call or an earlier one) reuses its output, so a planning cycle
+    predicts only the windows that changed. Deterministic, so the row cache of `_Learned`
+    applies.
     """
 
     deterministic = True
     whole_map = True
+    WINDOW_CACHE = 8192  # window outputs kept (24 x 24 float32: about 19 MB)
 
     def __init__(
         self,
@@ -522,6 +525,10 @@ class AEMPredictor(_Learned):
         self.threshold = float(rec.get("threshold", 0.8))
         self._to_device(self.traj, self.net)
         self.fast = self.net.for_inference()  # batch norms folded, channels-last
+        # Window outputs by a digest of the window's input (crop, target, T-AEM's embedding).
+        self._window_cache: dict[bytes, torch.Tensor] = {}
+        self.windows_predicted = 0
+        self.windows_reused = 0
 
     def _model(self, obs, mask, traj, window):
         b = _tensors(obs, mask, traj, self.device)
@@ -547,8 +554,10 @@ class AEMPredictor(_Learned):
         index = np.arange(len(wins))
         order = [np.lexsort((index, parity, -share[i])) for i in range(n)]
         levels = [cascade_levels(wins, order[i], w) for i in range(n)]
+        # Per robot for T-AEM: its embedding is part of every window's input.
+        tag = [b""] * n if emb is None else [emb[i].cpu().numpy().tobytes() for i in range(n)]
         for lv in range(max(len(x) for x in levels)):
-            todo, crops, targets, robots, first = [], [], [], [], {}
+            todo, crops, targets, robots, keys, rows_of = [], [], [], [], [], {}
             for i in range(n):
                 if lv >= len(levels[i]):
                     continue
@@ -556,21 +565,38 @@ class AEMPredictor(_Learned):
                     target = 1 - known[i : i + 1, :, r : r + w, c : c + w]
                     if target.sum() == 0:
                         continue
-                    # A window with nothing known yet has the same input as every other such
-                    # window (of the same robot for T-AEM): it is predicted once per level.
-                    row = len(crops)
-                    if target.min() > 0.5:
-                        row = first.setdefault(i if emb is not None else 0, row)
+                    crop = img[i : i + 1, :, r : r + w, c : c + w]
+                    # A window's output depends on its input only: windows with the same
+                    # input (in this call, e.g. every window with nothing known yet, or in an
+                    # earlier one: most of the map is unchanged between planning cycles) are
+                    # predicted once (`_window_cache`).
+                    key = hashlib.blake2b(
+                        crop.cpu().numpy().tobytes() + target.cpu().numpy().tobytes() + tag[i],
+                        digest_size=20,
+                    ).digest()
+                    row = rows_of.setdefault(key, len(crops))
                     todo.append((i, r, c, row))
                     if row == len(crops):
-                        crops.append(img[i : i + 1, :, r : r + w, c : c + w])
+                        crops.append(crop)
                         targets.append(target)
                         robots.append(i)
+                        keys.append(key)
             if not todo:
                 continue
             tgt = torch.cat(targets)
-            e = None if emb is None else emb[robots]
-            pred = self.fast(torch.cat([torch.cat(crops), tgt], 1), e)
+            outs = [self._window_cache.get(k) for k in keys]
+            missing = [j for j, o in enumerate(outs) if o is None]
+            if missing:
+                e = None if emb is None else emb[[robots[j] for j in missing]]
+                x = torch.cat([torch.cat([crops[j] for j in missing]), tgt[missing]], 1)
+                fresh = self.fast(x, e)
+                for j, o in zip(missing, fresh, strict=True):
+                    outs[j] = self._window_cache[keys[j]] = o[None].clone()
+                while len(self._window_cache) > self.WINDOW_CACHE:
+                    self._window_cache.pop(next(iter(self._window_cache)))
+            self.windows_predicted += len(missing)
+            self.windows_reused += len(todo) - len(missing)
+            pred = torch.cat(outs)
             for i, r, c, row in todo:
                 sl = (slice(i, i + 1), slice(None), slice(r, r + w), slice(c, c + w))
                 img[sl] = torch.where(tgt[row : row + 1] > 0.5, pred[row : row + 1], img[sl])

@@ -1,4 +1,5 @@
-"""The shipped learned predictors' inference paths: the row cache, AEM's lock-step cascade,
+"""The shipped learned predictors' inference paths: the row cache, AEM's lock-step cascade
+and window cache,
 the 4cnet pipeline against its consistency-MPN variant, and the device argument."""
 
 from __future__ import annotations
@@ -43,6 +44,25 @@ def test_row_cache_gives_the_same_maps_and_skips_unchanged_rows(name):
     before = cached.rows_predicted
     cached.predict(obs, mask2, traj)
     assert cached.rows_predicted - before == 1
+
+
+@pytest.mark.parametrize("name", ["aem", "taem"])
+def test_aem_reuses_the_windows_a_new_observation_did_not_change(name):
+    # A 30 m map (300 x 300 at 0.1 m): a robot sees a little more in one corner between two
+    # planning cycles. Windows whose input did not change come from the window cache, and
+    # the map equals a fresh predictor's.
+    obs, mask, traj = _maps(1, n=300)
+    p = registry.make(name, resolution=0.1)
+    p.predict(obs, mask, traj)
+    first = p.windows_predicted
+    assert first > 0 and p.windows_reused >= 0
+    mask2 = mask.copy()
+    mask2[0, 60:72, 30:80] = True  # a strip just beyond what was seen
+    again = p.predict(obs, mask2, traj).image
+    assert 0 < p.windows_predicted - first < first  # some windows predicted again, not all
+    fresh = registry.make(name, resolution=0.1).predict(obs, mask2, traj).image
+    np.testing.assert_allclose(again, fresh, atol=1e-5)
+    np.testing.assert_array_equal(again[mask2], obs[mask2])
 
 
 @pytest.mark.parametrize("name", ["aem", "taem"])
