@@ -142,7 +142,7 @@ def main() -> None:
     torch.set_grad_enabled(False)
     torch.set_num_threads(args.threads)
     p = FourCNet(resolution=15 / 64)
-    m = FourCNet(resolution=15 / 64, use_mpn=False, map_stem="map_net_ft")  # 4cnet's modules
+    m = registry.make("4cnet", resolution=15 / 64)  # the shipped pipeline's modules
     rows: dict[str, dict[str, float]] = {}
     rng = np.random.default_rng(0)
     for b in (1, 6):

@@ -10,6 +10,7 @@ and no two windows of a large map share their noise.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
@@ -584,21 +585,21 @@ class AEMPredictor(_Learned):
             if not todo:
                 continue
             tgt = torch.cat(targets)
-            outs = [self._window_cache.get(k) for k in keys]
-            missing = [j for j, o in enumerate(outs) if o is None]
-            if missing:
-                e = None if emb is None else emb[[robots[j] for j in missing]]
-                x = torch.cat([torch.cat([crops[j] for j in missing]), tgt[missing]], 1)
-                fresh = self.fast(x, e)
-                for j, o in zip(missing, fresh, strict=True):
-                    outs[j] = self._window_cache[keys[j]] = o[None].clone()
-                while len(self._window_cache) > self.WINDOW_CACHE:
-                    self._window_cache.pop(next(iter(self._window_cache)))
-            self.windows_predicted += len(missing)
-            self.windows_reused += len(todo) - len(missing)
+            predict = functools.partial(self._windows, crops, tgt, robots, emb)
+            outs, computed = _through_cache(self._window_cache, keys, self.WINDOW_CACHE, predict)
+            self.windows_predicted += computed
+            self.windows_reused += len(todo) - computed
             pred = torch.cat(outs)
             for i, r, c, row in todo:
                 sl = (slice(i, i + 1), slice(None), slice(r, r + w), slice(c, c + w))
                 img[sl] = torch.where(tgt[row : row + 1] > 0.5, pred[row : row + 1], img[sl])
                 known[sl] = 1.0
         return img[:, 0].cpu().numpy(), None
+
+    def _windows(self, crops, tgt, robots, emb, idx: list[int]) -> list[torch.Tensor]:
+        """Return the network's ``[1, 1, w, w]`` output for windows `idx` of one level (one
+        batched call): crops ``[1, 1, w, w]`` each, targets `tgt` ``[K, 1, w, w]``, the robot
+        of each window and T-AEM's embeddings (None for AEM)."""
+        e = None if emb is None else emb[[robots[j] for j in idx]]
+        x = torch.cat([torch.cat([crops[j] for j in idx]), tgt[idx]], 1)
+        return [o[None].clone() for o in self.fast(x, e)]

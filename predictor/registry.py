@@ -67,6 +67,9 @@ def _oracle(ctx: Context) -> Predictor:
     return Oracle(ctx.truth)
 
 
+# The shipped 4cnet's map network (map and obstacle logits in one pass, no MPN): map_net_ft.
+_SHIPPED_MAP = {"use_mpn": False, "map_net": True, "map_stem": "map_net_ft"}
+
 # Each factory receives the trial's context; only the oracle may look at the ground truth.
 _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "npe": lambda ctx: NonPredictive(),
@@ -82,11 +85,9 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     # (docs/training.md), so it is off by default and selectable as 4cnet-cm. Since session
     # 16 the map network is map_net_ft, the best in the loop (session 11's fine-tune on the
     # sparse and garden families; Table II in docs/results.md); 4cnet-base keeps map_net.
-    "4cnet": _learned("4cnet", name="4cnet", use_mpn=False, map_net=True, map_stem="map_net_ft"),
-    "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False, use_mpn=False, map_net=True,
-                           map_stem="map_net_ft"),
-    "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False, use_mpn=False,
-                             map_net=True, map_stem="map_net_ft"),
+    "4cnet": _learned("4cnet", name="4cnet", **_SHIPPED_MAP),
+    "4cnet-nocn": _learned("4cnet", name="4cnet", use_cn=False, **_SHIPPED_MAP),
+    "4cnet-nohead": _learned("4cnet", name="4cnet", obstacle_head=False, **_SHIPPED_MAP),
     # Session 5-15's 4cnet: the map network trained on the sparse D_MT and in-loop samples
     # (map_net), before fine-tuning; the shipped CN was trained on its maps (4cnet-map).
     "4cnet-base": _learned("4cnet", name="4cnet-base", use_mpn=False, map_net=True),
@@ -113,13 +114,11 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     # the garden family, `fourcnet train map --finetune`; docs/results.md, "Session 11: a
     # generator family held out from training"). The same pipeline as 4cnet since session
     # 16; the name stays for the studies and tables that use it.
-    "4cnet-ft": _learned("4cnet", name="4cnet-ft", use_mpn=False, map_net=True,
-                         map_stem="map_net_ft"),
+    "4cnet-ft": _learned("4cnet", name="4cnet-ft", **_SHIPPED_MAP),
     # The map network's own map (no obstacle decisions, no CN): what the CN judges (D_PM,
     # `fourcnet data predicted --predictor 4cnet-map`); 4cnet-base-map is 4cnet-base's.
     "4cnet-map": _learned(
-        "4cnet", name="4cnet-map", use_cn=False, obstacle_head=False, use_mpn=False, map_net=True,
-        map_stem="map_net_ft",
+        "4cnet", name="4cnet-map", use_cn=False, obstacle_head=False, **_SHIPPED_MAP
     ),
     "4cnet-base-map": _learned(
         "4cnet", name="4cnet-base-map", use_cn=False, obstacle_head=False, use_mpn=False,

@@ -1,6 +1,6 @@
 """The shipped learned predictors' inference paths: the row cache, AEM's lock-step cascade
-and window cache,
-the 4cnet pipeline against its consistency-MPN variant, and the device argument."""
+and window cache, the 4cnet pipeline against its consistency-MPN variant, and the device
+argument."""
 
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ def test_aem_reuses_the_windows_a_new_observation_did_not_change(name):
     p = registry.make(name, resolution=0.1)
     p.predict(obs, mask, traj)
     first = p.windows_predicted
-    assert first > 0 and p.windows_reused >= 0
+    assert first > 0
     mask2 = mask.copy()
     mask2[0, 60:72, 30:80] = True  # a strip just beyond what was seen
     again = p.predict(obs, mask2, traj).image
