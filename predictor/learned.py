@@ -184,6 +184,10 @@ class _Learned(ABC):
     whole_map = False
     """Give the model the whole map on its grid as one window (`predict_tiled`'s ``whole``)."""
     CACHE_ROWS = 512
+    CHANNELS_LAST = False
+    """Keep the networks' 4-D weights channels-last on the CPU (`_to_device`): about a
+    quarter off the U-Net's time on this CPU (`benchmarks/predictor_speed.py`); off where it
+    measured slower (AEM's small windows)."""
     blind_encoder = False
     """Ablation at inference (`_encode`): the trajectory encoder is given an empty image, so
     no network sees the trajectory through it; the trajectory image still reaches the
@@ -202,9 +206,15 @@ class _Learned(ABC):
         self.rows_predicted = 0
 
     def _to_device(self, *nets: torch.nn.Module | None) -> None:
+        """Move ``nets`` to the device; on the CPU, in `CHANNELS_LAST` classes, with their
+        convolution weights in channels-last layout (oneDNN's native one: no reorder per
+        convolution; outputs agree with the default layout to about 1e-5)."""
+        last = self.CHANNELS_LAST and self.device.type == "cpu"
         for net in nets:
             if net is not None:
                 net.to(self.device)
+                if last:
+                    net.to(memory_format=torch.channels_last)
 
     def _encode(self, traj: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Return the trajectory encoder's ``(embedding, tokens)`` of ``traj [B, 1, S, S]``.
@@ -298,6 +308,7 @@ class RegressionPredictor(_Learned):
 
     name = "unet-reg"
     deterministic = True
+    CHANNELS_LAST = True
 
     def __init__(
         self,
@@ -340,6 +351,8 @@ class FourCNet(_Learned):
     map network (``map_net_traj``: 4cnet-traj's, with the encoder `traj_encoder_of` names);
     ``blind_encoder`` is the no-trajectory-encoder ablation (`_Learned.blind_encoder`).
     """
+
+    CHANNELS_LAST = True
 
     def __init__(
         self,

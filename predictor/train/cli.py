@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import platform
 import shutil
@@ -89,6 +90,12 @@ class TrainArgs:
     finetune: bool = False
     """map: fine-tune the shipped map_net (read from the weights folder) into map_net_ft, the
     weights of predictor 4cnet-ft (e.g. on another world family's maps mixed in)."""
+    finetune_from: Literal["map_net", "map_net_ft"] = "map_net"
+    """map --finetune: the weights the fine-tune starts from (map_net_ft continues the
+    shipped fine-tune; the result is map_net_ft either way)."""
+    edge_weight: float = 0.0
+    """map: weight of a Sobel edge term (mean |Sobel(map) - Sobel(truth)| over the
+    unobserved cells, Eq. 12's edge loss on [0, 1] maps) added to the map network's loss."""
     calibrate_only: bool = False
     """reg/mpn/aem/taem/obstacle/map: refit the weights' threshold and metrics on val; no
     training."""
@@ -169,6 +176,12 @@ def check_flags(args: TrainArgs, spec: NetSpec) -> None:
         mix_repeats(args)
     if args.finetune and spec.net != "map":
         raise ConfigError(f"--finetune applies to map, not {spec.net}")
+    if args.finetune_from != "map_net" and not args.finetune:
+        raise ConfigError("--finetune-from applies with --finetune; add --finetune")
+    if args.edge_weight < 0 or not math.isfinite(args.edge_weight):
+        raise ConfigError(f"--edge-weight = {args.edge_weight}: give a finite value >= 0")
+    if args.edge_weight and spec.net != "map":
+        raise ConfigError(f"--edge-weight applies to map, not {spec.net}")
     if args.finetune and args.encoder == "spatial":
         raise ConfigError(
             "--finetune fine-tunes 4cnet's map_net (pooled encoder); drop --encoder spatial"
@@ -185,6 +198,15 @@ def _source_data(args: TrainArgs, spec: NetSpec) -> Path:
     return args.pm_data if spec.dataset == "D_PM" else args.data
 
 
+def needs_of(args: TrainArgs, spec: NetSpec, stem: str) -> tuple[str, ...]:
+    """Return the weights training ``stem`` reads: the spec's, with a fine-tune's start
+    (``--finetune-from``) in place of map_net."""
+    needs = spec.needs[stem]
+    if stem == "map_net_ft":
+        needs = tuple(args.finetune_from if n == "map_net" else n for n in needs)
+    return needs
+
+
 def check_inputs(args: TrainArgs, spec: NetSpec, stem: str, source: Path) -> None:
     """Raise DatasetError or WeightsError naming the missing dataset or network and the
     command that makes it."""
@@ -192,7 +214,7 @@ def check_inputs(args: TrainArgs, spec: NetSpec, stem: str, source: Path) -> Non
     from predictor.presets import WEIGHTS
 
     load_manifest(_source_data(args, spec))
-    for need in spec.needs[stem]:
+    for need in needs_of(args, spec, stem):
         path = source / f"{need}_{args.preset}.safetensors"
         if not path.is_file():
             raise WeightsError(
@@ -309,7 +331,8 @@ def _train(args: TrainArgs) -> int:
 
     def folders() -> tuple[Path, Path]:  # rank 0 picks (the time in the name) and stages
         run_dir = run_folder(args, stem)
-        stems = (*spec.needs[stem], *spec.optional, *((stem,) if args.calibrate_only else ()))
+        own = (stem,) if args.calibrate_only else ()
+        stems = (*needs_of(args, spec, stem), *spec.optional, *own)
         return run_dir, stage_weights(source, run_dir / "weights", stems, preset.name)
 
     run_dir, wdir = on_main(folders)

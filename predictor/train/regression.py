@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from predictor.forward import map_forward, obstacle_logits, reg_forward
+from predictor.losses import sobel_edges
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
@@ -20,6 +21,13 @@ from predictor.train.loop import TrainConfig, Trainer
 def masked_mse(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
     """Return the mean squared error over ``region`` cells (1 = counted)."""
     return ((pred - truth) ** 2 * region).sum() / region.sum().clamp_min(1.0)
+
+
+def masked_edge_l1(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
+    """Return the mean |Sobel(pred) - Sobel(truth)| over ``region`` cells (Eq. 12's edge
+    loss restricted to the predicted cells; the Sobel magnitudes of [0, 1] maps)."""
+    d = (sobel_edges(pred) - sobel_edges(truth)).abs()
+    return (d * region).sum() / region.sum().clamp_min(1.0)
 
 
 def _train_unet(
@@ -214,11 +222,13 @@ def train_map_net(
     resume: bool = False,
     progress: bool = True,
     stem: str = "map_net",
+    edge_weight: float = 0.0,
 ):
     """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``;
     ``stem`` map_net_traj: 4cnet-traj's, warm-started from map_net ``init``)
     with masked MSE on the map plus `MAP_NET_OBSTACLE_WEIGHT` x (BCE + Dice) on the obstacle
-    logits, both over the unobserved cells; return ``(net, trainer)``."""
+    logits, both over the unobserved cells, plus ``edge_weight`` x `masked_edge_l1` of the
+    map; return ``(net, trainer)``."""
 
     def loss(net, b, autocast):
         region = 1 - b["mask"]
@@ -228,7 +238,12 @@ def train_map_net(
         mse = masked_mse(img.float(), b["truth"], region)
         obstacle = bce_dice(logits.float(), target, region)
         parts = {"mse": float(mse.detach()), "bce_dice": float(obstacle.detach())}
-        return mse + MAP_NET_OBSTACLE_WEIGHT * obstacle, parts
+        total = mse + MAP_NET_OBSTACLE_WEIGHT * obstacle
+        if edge_weight:
+            edge = masked_edge_l1(img.float(), b["truth"], region)
+            parts["edge"] = float(edge.detach())
+            total = total + edge_weight * edge
+        return total, parts
 
     return _train_unet(
         "map-net", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress,

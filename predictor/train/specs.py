@@ -179,7 +179,7 @@ def _fit_map(job: Job) -> Trained:
 
     p, a = job.preset, job.args
     stem = _map_stem(a)
-    start = "unet_reg" if stem == "map_net" else "map_net"
+    start = {"map_net": "unet_reg", "map_net_ft": a.finetune_from}.get(stem, "map_net")
     if stem == "map_net_traj":  # the pooled encoder's tokens are not the spatial one's
         from predictor.learned import load_network
 
@@ -188,9 +188,13 @@ def _fit_map(job: Job) -> Trained:
     else:
         init, _ = job.load(start)
     net, tr = train_map_net(
-        job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume, stem=stem
+        job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume, stem=stem,
+        edge_weight=a.edge_weight,
     )
     meta = {"init": start, "loss": f"mse + {MAP_NET_OBSTACLE_WEIGHT} (bce+dice)"}
+    if a.edge_weight:
+        meta["loss"] += f" + {a.edge_weight:g} sobel"
+        meta["edge_weight"] = a.edge_weight
     return Trained(net, tr, p.weights_config(stem), meta)
 
 

@@ -141,6 +141,16 @@ def test_train_encoder_flag_applies_to_cmtp_and_map_only(tmp_path):
         check_flags(TrainArgs("reg", finetune=True), SPECS["reg"])
     with pytest.raises(ConfigError, match="drop --encoder spatial"):
         check_flags(TrainArgs("map", finetune=True, encoder="spatial"), SPECS["map"])
+    # --finetune-from needs --finetune; --edge-weight is the map network's, finite, >= 0.
+    with pytest.raises(ConfigError, match="--finetune-from applies with --finetune"):
+        check_flags(TrainArgs("map", finetune_from="map_net_ft"), SPECS["map"])
+    with pytest.raises(ConfigError, match="--edge-weight applies to map, not reg"):
+        check_flags(TrainArgs("reg", edge_weight=0.1), SPECS["reg"])
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ConfigError, match="--edge-weight = .*finite value >= 0"):
+            check_flags(TrainArgs("map", edge_weight=bad), SPECS["map"])
+    check_flags(TrainArgs("map", finetune=True, finetune_from="map_net_ft", edge_weight=0.1),
+                SPECS["map"])
     from predictor.presets import get_preset
 
     p = get_preset("small")
