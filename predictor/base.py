@@ -85,24 +85,42 @@ class NonPredictive:
 
 
 class Oracle:
-    """4CNet-E-UB (paper Sec. VII.B): the ground-truth map, i.e. perfect prediction."""
+    """4CNet-E-UB (paper Sec. VII.B): the ground-truth map, i.e. perfect prediction.
 
-    name = "oracle"
+    ``part`` splits what it knows, to measure where knowing the map pays: ``"all"`` (the
+    paper's upper bound), ``"obstacles"`` (the true obstacles; unobserved free ground is
+    filled as NPE fills it, flat at the mean observed height) and ``"heights"`` (the true
+    terrain heights on unobserved free ground; no unobserved obstacle: its cells are filled
+    as NPE's).
+    """
 
-    def __init__(self, truth: GridMap) -> None:
+    PARTS = ("all", "obstacles", "heights")
+
+    def __init__(self, truth: GridMap, part: str = "all") -> None:
+        if part not in self.PARTS:
+            raise ValueError(f"oracle part {part!r}: choose one of {', '.join(self.PARTS)}")
         self.truth_image = truth.image()
+        self.part = part
+        self.name = "oracle" if part == "all" else f"oracle-{part}"
 
     def predict(
         self, observed: np.ndarray, mask: np.ndarray, trajectories: np.ndarray
     ) -> Prediction:
-        """Return the ground truth on unobserved cells, observed cells unchanged."""
+        """Return the ground truth (or its ``part``) on unobserved cells, observed cells
+        unchanged."""
         observed, mask, _ = check_batch(observed, mask, trajectories)
         if observed.shape[1:] != self.truth_image.shape:
             raise ValueError(
-                f"oracle: maps of shape {observed.shape[1:]} but the world is "
+                f"{self.name}: maps of shape {observed.shape[1:]} but the world is "
                 f"{self.truth_image.shape}"
             )
-        out = np.where(mask, observed, self.truth_image[None]).astype(np.float32)
+        truth = np.broadcast_to(self.truth_image[None], observed.shape)
+        if self.part != "all":
+            fill = NonPredictive().predict(observed, mask, trajectories).image
+            obstacle = truth > OBSTACLE_THRESHOLD
+            keep = obstacle if self.part == "obstacles" else ~obstacle
+            truth = np.where(keep, truth, fill)
+        out = np.where(mask, observed, truth).astype(np.float32)
         # No confidence: like every method without a CN, the planner weights all predicted
         # cells with uniform uncertainty (a confidence of 1 would zero Eq. 16's gain).
         return Prediction(image=out, confidence=None)

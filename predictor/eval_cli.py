@@ -190,7 +190,7 @@ def _check_flags(ns: EvalArgs) -> tuple[list[str], tuple[float, ...]]:
     names = [m.strip() for m in ns.methods if m.strip()]
     if not names:
         raise ConfigError("--methods is empty; give comma-separated predictor names")
-    choices = [m for m in registry.names() if m != "oracle"]  # the oracle needs a world
+    choices = [m for m in registry.names() if m not in registry.NEEDS_WORLD]  # trials only
     for m in names:
         if m not in choices:
             raise ConfigError(

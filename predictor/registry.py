@@ -61,11 +61,18 @@ def _learned(kind: str, **kw):
     return factory
 
 
-def _oracle(ctx: Context) -> Predictor:
-    if ctx.truth is None:
-        raise ValueError("predictor 'oracle' needs the world's ground truth (trials only)")
-    return Oracle(ctx.truth)
+def _oracle(part: str = "all") -> Callable[[Context], Predictor]:
+    def make(ctx: Context) -> Predictor:
+        name = "oracle" if part == "all" else f"oracle-{part}"
+        if ctx.truth is None:
+            raise ValueError(f"predictor {name!r} needs the world's ground truth (trials only)")
+        return Oracle(ctx.truth, part)
 
+    return make
+
+
+NEEDS_WORLD = frozenset({"oracle", "oracle-obstacles", "oracle-heights"})
+"""Predictors that read the world's ground truth: trials only (not eval or data)."""
 
 # The shipped 4cnet's map network (map and obstacle logits in one pass, no MPN): map_net_ft.
 _SHIPPED_MAP = {"use_mpn": False, "map_net": True, "map_stem": "map_net_ft"}
@@ -73,7 +80,11 @@ _SHIPPED_MAP = {"use_mpn": False, "map_net": True, "map_stem": "map_net_ft"}
 # Each factory receives the trial's context; only the oracle may look at the ground truth.
 _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "npe": lambda ctx: NonPredictive(),
-    "oracle": _oracle,
+    "oracle": _oracle(),
+    # What the oracle's advantage is made of: the true obstacles only, or the true heights
+    # of free ground only (the rest filled as NPE fills it).
+    "oracle-obstacles": _oracle("obstacles"),
+    "oracle-heights": _oracle("heights"),
     "inpaint": lambda ctx: Inpaint("telea"),
     "inpaint-ns": lambda ctx: Inpaint("ns"),
     "db": _db,

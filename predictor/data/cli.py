@@ -187,8 +187,8 @@ def predicted_cmd(ns: PredictedArgs) -> int:
     from predictor.data.store import MANIFEST, DatasetError, MapDataset
     from testbed.core.runio import ensure_dir, sha256_file
 
-    if ns.predictor not in registry.names() or ns.predictor == "oracle":
-        names = [n for n in registry.names() if n != "oracle"]
+    if ns.predictor not in registry.names() or ns.predictor in registry.NEEDS_WORLD:
+        names = [n for n in registry.names() if n not in registry.NEEDS_WORLD]
         raise ConfigError(f"--predictor {ns.predictor!r}; choose one of {', '.join(names)}")
     ds = MapDataset(ns.data, "all")
     out = Path(ns.out)

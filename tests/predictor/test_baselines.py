@@ -252,3 +252,38 @@ def test_db_coarse_search_matches_a_brute_force_twin(database_maps: np.ndarray) 
                             den += w[y, x]
                 scores.append(num / den if den >= 0.5 * w.sum() else np.inf)
     assert_array_equal(cand[0], np.argsort(scores, kind="stable")[:12])
+
+
+def test_oracle_parts_split_the_truth_into_obstacles_and_heights() -> None:
+    # Asserts: oracle-obstacles knows exactly the unobserved obstacles and fills free ground
+    # as NPE does; oracle-heights knows the free ground's heights and no unobserved obstacle;
+    # both keep the observed cells; an unknown part is refused naming the choices.
+    from predictor.base import OBSTACLE_THRESHOLD, Oracle
+    from testbed.core.maps import GridMap
+
+    rng = np.random.default_rng(0)
+    heights = rng.uniform(0.0, 0.3, (20, 20)).astype(np.float32)
+    obstacles = np.zeros((20, 20), bool)
+    obstacles[5:9, 5:12] = True
+    truth = GridMap(heights, obstacles, 0.1)
+    img = truth.image()
+    mask = np.zeros((1, 20, 20), bool)
+    mask[0, :, :4] = True
+    observed = np.where(mask, img[None], 0.0).astype(np.float32)
+    traj = np.zeros_like(observed)
+    npe = NonPredictive().predict(observed, mask, traj).image[0]
+    full = Oracle(truth).predict(observed, mask, traj).image[0]
+    obs_only = Oracle(truth, "obstacles").predict(observed, mask, traj).image[0]
+    h_only = Oracle(truth, "heights").predict(observed, mask, traj).image[0]
+    assert np.array_equal(full, img)
+    unseen = ~mask[0]
+    assert np.array_equal(obs_only > OBSTACLE_THRESHOLD, obstacles)
+    free = unseen & ~obstacles
+    assert np.array_equal(obs_only[free], npe[free])
+    assert np.allclose(h_only[free], img[free]) and not (h_only > OBSTACLE_THRESHOLD).any()
+    assert np.array_equal(h_only[unseen & obstacles], npe[unseen & obstacles])
+    for out in (obs_only, h_only):
+        assert np.array_equal(out[mask[0]], img[mask[0]])
+    assert Oracle(truth, "heights").name == "oracle-heights"
+    with pytest.raises(ValueError, match="choose one of all, obstacles, heights"):
+        Oracle(truth, "walls")
