@@ -31,7 +31,7 @@ $(STAMP): pyproject.toml Makefile requirements-nodeps.txt
 clean:
 	rm -rf $(VENV) runs/out
 
-# Reproduce the shipped small-preset weights (about 5 hours on 2 cores; see docs/training.md).
+# Reproduce the shipped small-preset weights (about 6 hours on 2 cores; see docs/training.md).
 .PHONY: weights
 weights: $(STAMP)
 	$(VENV)/bin/fourcnet data generate --preset small --out data/small
@@ -41,12 +41,13 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote
 	$(VENV)/bin/fourcnet data from-trials runs/trial_data.toml --out data/trials
 	$(VENV)/bin/fourcnet train map --data data/small --mix data/trials --mix-repeat 3 --minutes 50 --promote
-	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-map --data data/small --out data/small-pm-map
+	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-base-map --data data/small --out data/small-pm-map
 	$(VENV)/bin/fourcnet train cn --pm-data data/small-pm-map --minutes 12 --promote
 	$(VENV)/bin/fourcnet train cmtp --encoder spatial --minutes 42 --promote
 	$(VENV)/bin/fourcnet train map --encoder spatial --data data/small --mix data/trials --mix-repeat 3 --minutes 36 --promote
 	$(VENV)/bin/fourcnet data generate --family garden --count 4000 --seed 1 --out data/garden
 	$(VENV)/bin/fourcnet train map --finetune --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote
+	$(VENV)/bin/fourcnet train map --finetune --finetune-from map_net_ft --edge-weight 0.1 --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote
 	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12 --promote
 	$(VENV)/bin/fourcnet train aem --minutes 4 --promote
 	$(VENV)/bin/fourcnet train taem --minutes 4 --promote
