@@ -185,9 +185,9 @@ class _Learned(ABC):
     """Give the model the whole map on its grid as one window (`predict_tiled`'s ``whole``)."""
     CACHE_ROWS = 512
     CHANNELS_LAST = False
-    """Keep the networks' 4-D weights channels-last on the CPU (`_to_device`): about a
-    quarter off the U-Net's time on this CPU (`benchmarks/predictor_speed.py`); off where it
-    measured slower (AEM's small windows)."""
+    """Keep the networks' 4-D weights channels-last on the CPU (`_to_device`): 13-25 % off
+    the U-Net's time on this CPU in interleaved runs (README, session 17); off where it
+    measured slower (AEM's small windows, which have their own inference copy)."""
     blind_encoder = False
     """Ablation at inference (`_encode`): the trajectory encoder is given an empty image, so
     no network sees the trajectory through it; the trajectory image still reaches the
