@@ -101,7 +101,12 @@ class Oracle:
             raise ValueError(f"oracle part {part!r}: choose one of {', '.join(self.PARTS)}")
         self.truth_image = truth.image()
         self.part = part
-        self.name = "oracle" if part == "all" else f"oracle-{part}"
+        self.name = self.name_for(part)
+
+    @staticmethod
+    def name_for(part: str) -> str:
+        """Return the predictor name of the oracle that knows ``part``."""
+        return "oracle" if part == "all" else f"oracle-{part}"
 
     def predict(
         self, observed: np.ndarray, mask: np.ndarray, trajectories: np.ndarray

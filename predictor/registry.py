@@ -63,16 +63,19 @@ def _learned(kind: str, **kw):
 
 def _oracle(part: str = "all") -> Callable[[Context], Predictor]:
     def make(ctx: Context) -> Predictor:
-        name = "oracle" if part == "all" else f"oracle-{part}"
         if ctx.truth is None:
-            raise ValueError(f"predictor {name!r} needs the world's ground truth (trials only)")
+            raise ValueError(
+                f"predictor {Oracle.name_for(part)!r} needs the world's ground truth "
+                "(trials only)"
+            )
         return Oracle(ctx.truth, part)
 
     return make
 
 
-NEEDS_WORLD = frozenset({"oracle", "oracle-obstacles", "oracle-heights"})
-"""Predictors that read the world's ground truth: trials only (not eval or data)."""
+NEEDS_WORLD = frozenset(Oracle.name_for(part) for part in Oracle.PARTS)
+"""Predictors that read the world's ground truth (the oracles): trials only, not eval or
+data."""
 
 # The shipped 4cnet's map network (map and obstacle logits in one pass, no MPN): map_net_ft.
 _SHIPPED_MAP = {"use_mpn": False, "map_net": True, "map_stem": "map_net_ft"}
