@@ -141,6 +141,15 @@ class PlannerConfig:
     believed height (the image reads it as z_max); only observed obstacles block. For
     predictors whose obstacles are often wrong (docs/results.md)."""
 
+    predicted_reach: float | None = None
+    """Metres from the robot's observed cells within which a predicted obstacle counts
+    (blocks, occludes, is worth nothing to see, as `predicted_obstacles` says); farther
+    ones count as free ground at the mean observed height, as NPE assumes. None (the
+    default) keeps every predicted obstacle. A learned predictor's obstacles next to what
+    it saw continue what it saw; far from it they are placed at close to the base rate
+    (docs/results.md, session 18), so this keeps only the placements it has skill for.
+    In [0, 50]; 0 keeps none (NPE's obstacle belief with the predictor's confidence)."""
+
     rate_offset: float = 0.0
     """Energy units added to a candidate's path energy in the visibility utility's
     gain / (energy + rate_offset); larger values favour far goals with large gains over
@@ -290,6 +299,8 @@ class PlannerConfig:
         check_choice(n, "territory", self.territory, TERRITORIES)
         check_choice(n, "predicted_obstacles", self.predicted_obstacles, PREDICTED_OBSTACLES)
         check_choice(n, "lanes", self.lanes, LANES)
+        if self.predicted_reach is not None:
+            check("predicted_reach", 0.0, 50.0)
         check("territory_weight", 0.0, 1.0)
         check("teammate_body", 0.0, 1.0)
         check("rate_offset", 0.0, 100.0)

@@ -25,7 +25,7 @@ any path no longer than the diagonal. I is already in [0, 1]. The signs come fro
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -66,6 +66,10 @@ class Belief:
     territory: bool ``[H, W]``, True on the cells of this robot's own territory (nearer its
         start than any teammate's, `territory_mask`), or None for no split; the visibility
         utility weights the other cells by `PlannerConfig.territory_weight`.
+    obstacle_reach: metres from the observed cells within which predicted obstacles count;
+        farther predicted cells are free ground at the mean observed terrain height (NPE's
+        fill) and their obstacle probability 0. None keeps every predicted obstacle
+        (`PlannerConfig.predicted_reach`, applied by `with_reach`).
     """
 
     image: np.ndarray
@@ -78,6 +82,7 @@ class Belief:
     z_max: float = Z_MAX
     trajectories: np.ndarray | None = None
     territory: np.ndarray | None = None
+    obstacle_reach: float | None = None
 
     def __post_init__(self) -> None:
         shape = np.shape(self.image)
@@ -93,6 +98,27 @@ class Belief:
             raise ValueError(f"Belief.threshold must be in (0, 1], got {self.threshold}")
         if not self.z_max > 0:
             raise ValueError(f"Belief.z_max must be > 0 m, got {self.z_max}")
+        if self.obstacle_reach is not None and not self.obstacle_reach >= 0:
+            raise ValueError(f"Belief.obstacle_reach must be >= 0 m, got {self.obstacle_reach}")
+
+    def with_reach(self, reach: float | None) -> Belief:
+        """Return this belief with predicted obstacles kept only within `reach` metres of
+        the observed cells (itself when `reach` is None or already applied)."""
+        if reach is None or self.obstacle_reach == reach:
+            return self
+        return replace(self, obstacle_reach=float(reach))
+
+    @cached_property
+    def _beyond_reach(self) -> np.ndarray | None:
+        """Return bool ``[H, W]``: unobserved cells farther than `obstacle_reach` from every
+        observed cell (None without a reach, or with nothing observed)."""
+        if self.obstacle_reach is None:
+            return None
+        observed = np.asarray(self.observed, dtype=bool)
+        if not observed.any():
+            return None
+        dist = ndimage.distance_transform_edt(~observed) * self.resolution
+        return dist > self.obstacle_reach
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -114,6 +140,14 @@ class Belief:
         observed = np.asarray(self.observed, dtype=bool)
         obstacles = np.where(observed, measured[1], predicted)
         heights = np.where(observed, measured[0], heights).astype(np.float32)
+        far = self._beyond_reach
+        if far is not None:
+            dropped = far & obstacles
+            if dropped.any():
+                ground = observed & ~measured[1]
+                fill = float(measured[0][ground].mean()) if ground.any() else 0.0
+                heights = np.where(dropped, np.float32(fill), heights).astype(np.float32)
+                obstacles = obstacles & ~dropped
         return heights, obstacles
 
     @property
@@ -134,7 +168,10 @@ class Belief:
     def traversability(self) -> np.ndarray:
         """Return float ``[H, W]`` in [0, 1]: 1 - obstacle probability, or 1 - obstacle mask."""
         if self.obstacle_prob is not None:
-            return 1.0 - np.clip(np.asarray(self.obstacle_prob, dtype=np.float64), 0.0, 1.0)
+            prob = np.clip(np.asarray(self.obstacle_prob, dtype=np.float64), 0.0, 1.0)
+            if self._beyond_reach is not None:
+                prob = np.where(self._beyond_reach, 0.0, prob)
+            return 1.0 - prob
         return (~self.obstacles).astype(np.float64)
 
     def uncertainty(self) -> np.ndarray:

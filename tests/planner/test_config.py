@@ -47,6 +47,8 @@ def test_custom_weights_override_the_preset():
         ("band_iterations", -1),
         ("lookahead", 0.0),
         ("replan_improvement", -0.1),
+        ("predicted_reach", -1.0),
+        ("predicted_reach", 60.0),
         ("robot_radius", float("nan")),
     ],
 )

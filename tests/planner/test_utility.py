@@ -255,3 +255,49 @@ def test_the_world_edge_is_inflated_like_an_obstacle():
     field = cost_field(Belief(image, observed, resolution=0.1), (3, 5), cfg)
     straight = 2.0  # row 3 from column 5 to 25, were the edge corridor open
     assert field.cost[3, 25] > straight + 1.0  # round the bush's north end instead
+
+
+def test_predicted_reach_drops_far_predicted_obstacles_only():
+    # Columns 0-3 observed (1 m cells); predicted obstacles at 1 m and 3 m from them.
+    heights = np.minimum(np.arange(7) * 0.1, 0.3)
+    image = np.tile(0.6 * heights / 0.3, (7, 1)).astype(np.float32)
+    image[2, 4] = 1.0  # 1 m from the observed column 3
+    image[5, 6] = 1.0  # 3 m from it
+    image[0, 1] = 1.0  # an observed obstacle
+    observed = np.zeros((7, 7), dtype=bool)
+    observed[:, :4] = True
+    prob = np.where(image > 0.8, 0.9, 0.1)
+    full = Belief(image, observed, resolution=1.0, obstacle_prob=prob)
+    near = full.with_reach(1.5)
+    assert full.with_reach(None) is full
+    assert full.obstacles[2, 4] and full.obstacles[5, 6]
+    assert near.obstacles[2, 4] and near.obstacles[0, 1]
+    assert not near.obstacles[5, 6]
+    # The dropped cell is free ground at the mean observed terrain height (NPE's fill), not
+    # an obstacle's z_max, so a path across it is not charged a climb.
+    ground = observed & (image <= 0.8)
+    fill = float((np.clip(image / 0.6, 0, 1) * 0.3)[ground].mean())
+    assert near.heights[5, 6] == pytest.approx(fill, abs=1e-6)
+    assert near.traversability()[5, 6] == pytest.approx(1.0)
+    assert near.traversability()[2, 4] == pytest.approx(0.1)
+    assert not full.with_reach(0.0).obstacles[:, 4:].any()
+    with pytest.raises(ValueError, match="obstacle_reach"):
+        Belief(image, observed, resolution=1.0, obstacle_reach=-1.0)
+
+
+def test_policy_plans_on_the_reach_limited_belief():
+    from planner.policy import ExplorationPolicy
+
+    # 8 x 8 m at 0.25 m: the west 2 m observed flat, a predicted wall 0.75-1 m east of it.
+    image = np.full((32, 32), 0.3, dtype=np.float32)
+    observed = np.zeros((32, 32), dtype=bool)
+    observed[:, :8] = True
+    image[:, 10:12] = 1.0
+    belief = Belief(image, observed, resolution=0.25)
+    pose = (1.0, 4.0, 0.0)
+    walled = ExplorationPolicy(PlannerConfig(robot_radius=0.0)).plan(belief, pose, 40.0)
+    reach = ExplorationPolicy(PlannerConfig(robot_radius=0.0, predicted_reach=0.5))
+    opened = reach.plan(belief, pose, 40.0)
+    # Beyond the reach the wall is free ground: what lies behind it is worth seeing again.
+    assert walled is not None and opened is not None
+    assert opened.info > walled.info
