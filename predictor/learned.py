@@ -200,6 +200,7 @@ class _Learned(ABC):
         self.seed = seed
         self.calls = 0
         self.device = resolve_device(device)
+        self.obstacle_reach: float | None = None  # `Prediction.obstacle_reach`
         self._cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
         self._enc_cache: dict[bytes, tuple[torch.Tensor, torch.Tensor]] = {}
         self.cache_hits = 0
@@ -288,7 +289,12 @@ class _Learned(ABC):
                 self.preset.world_size,
                 whole=self.whole_map,
             )
-        return Prediction(image=img, confidence=conf, threshold=self.threshold)
+        return Prediction(
+            image=img,
+            confidence=conf,
+            threshold=self.threshold,
+            obstacle_reach=self.obstacle_reach,
+        )
 
 
 def _tensors(obs, mask, traj, device: torch.device | None = None) -> dict[str, torch.Tensor]:
@@ -371,8 +377,14 @@ class FourCNet(_Learned):
         map_net: bool | str = "auto",
         map_stem: str = "map_net",
         blind_encoder: bool = False,
+        obstacle_reach: float | None = None,
     ) -> None:
         super().__init__(preset, resolution, seed, device)
+        if obstacle_reach is not None and not obstacle_reach >= 0:
+            raise ValueError(
+                f"FourCNet obstacle_reach must be >= 0 m or None, got {obstacle_reach}"
+            )
+        self.obstacle_reach = obstacle_reach
         self.blind_encoder = blind_encoder
         self.name = name if use_cn else f"{name}-nocn"
         stem = "mpn_paper" if name == "4cnet-paper" else "mpn"

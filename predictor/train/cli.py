@@ -96,6 +96,10 @@ class TrainArgs:
     edge_weight: float = 0.0
     """map: weight of a Sobel edge term (mean |Sobel(map) - Sobel(truth)| over the
     unobserved cells, Eq. 12's edge loss on [0, 1] maps) added to the map network's loss."""
+    near_weight: float = 0.0
+    """map: weight of a second obstacle term, BCE + Dice over the unobserved cells within
+    2 m of observed ones (`regression.NEAR_RADIUS_M`), where predicted obstacles pay in the
+    exploration loop."""
     calibrate_only: bool = False
     """reg/mpn/aem/taem/obstacle/map: refit the weights' threshold and metrics on val; no
     training."""
@@ -182,6 +186,10 @@ def check_flags(args: TrainArgs, spec: NetSpec) -> None:
         raise ConfigError(f"--edge-weight = {args.edge_weight}: give a finite value >= 0")
     if args.edge_weight and spec.net != "map":
         raise ConfigError(f"--edge-weight applies to map, not {spec.net}")
+    if args.near_weight < 0 or not math.isfinite(args.near_weight):
+        raise ConfigError(f"--near-weight = {args.near_weight}: give a finite value >= 0")
+    if args.near_weight and spec.net != "map":
+        raise ConfigError(f"--near-weight applies to map, not {spec.net}")
     if args.finetune and args.encoder == "spatial":
         raise ConfigError(
             "--finetune fine-tunes 4cnet's map_net (pooled encoder); drop --encoder spatial"

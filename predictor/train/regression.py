@@ -30,6 +30,25 @@ def masked_edge_l1(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor
     return (d * region).sum() / region.sum().clamp_min(1.0)
 
 
+NEAR_RADIUS_M = 2.0
+"""Metres from the observed cells within which `near_band` lies: session 18 measured that an
+oracle whose obstacles count only this near what the robot saw keeps all of its coverage gain
+over NPE (docs/results.md)."""
+
+
+def near_band(mask: torch.Tensor, radius_cells: float) -> torch.Tensor:
+    """Return float ``[B, 1, H, W]``: 1 on unobserved cells within ``radius_cells`` (a disc)
+    of an observed cell of ``mask [B, 1, H, W]``, else 0."""
+    r = int(np.floor(radius_cells))
+    if r < 1:
+        return torch.zeros_like(mask)
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    disc = torch.from_numpy((yy**2 + xx**2 <= radius_cells**2).astype(np.float32))
+    disc = disc.to(mask.device, mask.dtype)[None, None]
+    near = torch.nn.functional.conv2d(mask, disc, padding=r) > 0.5
+    return near.to(mask.dtype) * (1 - mask)
+
+
 def _train_unet(
     name: str,
     loss_fn,
@@ -149,8 +168,6 @@ def train_aem(
     return net, tr
 
 
-
-
 def bce_dice(logits: torch.Tensor, target: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
     """Return BCE + soft Dice (1 - Dice) over ``region`` cells: the obstacle head's loss."""
     bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, target, reduction="none")
@@ -223,12 +240,16 @@ def train_map_net(
     progress: bool = True,
     stem: str = "map_net",
     edge_weight: float = 0.0,
+    near_weight: float = 0.0,
 ):
     """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``;
     ``stem`` map_net_traj: 4cnet-traj's, warm-started from map_net ``init``)
     with masked MSE on the map plus `MAP_NET_OBSTACLE_WEIGHT` x (BCE + Dice) on the obstacle
     logits, both over the unobserved cells, plus ``edge_weight`` x `masked_edge_l1` of the
-    map; return ``(net, trainer)``."""
+    map, plus ``near_weight`` x (BCE + Dice) over the `near_band` (unobserved cells within
+    `NEAR_RADIUS_M` of observed ones: the obstacles that pay in the loop); return
+    ``(net, trainer)``."""
+    near_cells = NEAR_RADIUS_M * preset.cells / preset.world_size
 
     def loss(net, b, autocast):
         region = 1 - b["mask"]
@@ -243,6 +264,10 @@ def train_map_net(
             edge = masked_edge_l1(img.float(), b["truth"], region)
             parts["edge"] = float(edge.detach())
             total = total + edge_weight * edge
+        if near_weight:
+            near = bce_dice(logits.float(), target, near_band(b["mask"], near_cells))
+            parts["near"] = float(near.detach())
+            total = total + near_weight * near
         return total, parts
 
     return _train_unet(

@@ -189,12 +189,17 @@ def _fit_map(job: Job) -> Trained:
         init, _ = job.load(start)
     net, tr = train_map_net(
         job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume, stem=stem,
-        edge_weight=a.edge_weight,
+        edge_weight=a.edge_weight, near_weight=a.near_weight,
     )
     meta = {"init": start, "loss": f"mse + {MAP_NET_OBSTACLE_WEIGHT} (bce+dice)"}
     if a.edge_weight:
         meta["loss"] += f" + {a.edge_weight:g} sobel"
         meta["edge_weight"] = a.edge_weight
+    if a.near_weight:
+        from predictor.train.regression import NEAR_RADIUS_M
+
+        meta["loss"] += f" + {a.near_weight:g} (bce+dice within {NEAR_RADIUS_M:g} m)"
+        meta["near_weight"] = a.near_weight
     return Trained(net, tr, p.weights_config(stem), meta)
 
 

@@ -214,6 +214,7 @@ class Trial:
                 confidence=conf,
                 obstacle_prob=oprob,
                 threshold=pred.threshold,
+                obstacle_reach=pred.obstacle_reach,
                 z_max=g.z_max,
                 trajectories=traj[k],
                 territory=self.territories[i],

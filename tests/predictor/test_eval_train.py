@@ -198,12 +198,15 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     assert ft_pred.map_net is not None
     # --finetune-from map_net_ft continues the fine-tune; --edge-weight adds the Sobel term,
     # logged as its own loss part and named in the sidecar.
-    ft2 = ["train", "map", "--finetune", "--finetune-from", "map_net_ft", "--edge-weight", "0.1"]
+    ft2 = ["train", "map", "--finetune", "--finetune-from", "map_net_ft", "--edge-weight", "0.1",
+           "--near-weight", "0.5"]
     assert main([*ft2, "--steps", "2", "--run-dir", str(tmp_path / "ft2"), *common]) == 0
     side_ft2 = json.loads((w / "map_net_ft_small.json").read_text())
     assert side_ft2["init"] == "map_net_ft" and side_ft2["edge_weight"] == 0.1
-    assert side_ft2["loss"] == "mse + 0.05 (bce+dice) + 0.1 sobel"
-    assert "edge" in (tmp_path / "ft2" / "loss.csv").read_text().splitlines()[0].split(",")
+    assert side_ft2["near_weight"] == 0.5
+    assert side_ft2["loss"] == "mse + 0.05 (bce+dice) + 0.1 sobel + 0.5 (bce+dice within 2 m)"
+    header = (tmp_path / "ft2" / "loss.csv").read_text().splitlines()[0].split(",")
+    assert "edge" in header and "near" in header
     # `map_net=False` keeps the separate prior and head (and the MPN selects them always).
     kw = {"resolution": 7.5 / 32, "root": w, "use_cn": False}
     assert FourCNet(**kw, use_mpn=False, map_net=False).map_net is None

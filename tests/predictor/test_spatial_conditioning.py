@@ -151,6 +151,11 @@ def test_train_encoder_flag_applies_to_cmtp_and_map_only(tmp_path):
             check_flags(TrainArgs("map", edge_weight=bad), SPECS["map"])
     check_flags(TrainArgs("map", finetune=True, finetune_from="map_net_ft", edge_weight=0.1),
                 SPECS["map"])
+    with pytest.raises(ConfigError, match="--near-weight applies to map, not cn"):
+        check_flags(TrainArgs("cn", near_weight=1.0), SPECS["cn"])
+    for bad in (-1.0, float("inf")):
+        with pytest.raises(ConfigError, match="--near-weight = .*finite value >= 0"):
+            check_flags(TrainArgs("map", near_weight=bad), SPECS["map"])
     from predictor.presets import get_preset
 
     p = get_preset("small")
@@ -269,3 +274,19 @@ def test_overlap_matcher_retrieves_the_map_a_trajectory_avoids():
     r = overlap_retrieval(ArrayData(truth, np.zeros((4, s, s), bool), traj,
                                     np.array([2, 2, 2, 2]), map_id=np.array([0, 1, 2, 0])))
     assert r["traj_to_map_top1"] == 0.0 and r["traj_to_map_top5"] == 1.0
+
+
+def test_near_band_is_the_unobserved_disc_around_observed_cells():
+    import torch
+
+    from predictor.train.regression import near_band
+
+    mask = torch.zeros(1, 1, 9, 9)
+    mask[0, 0, 4, 4] = 1.0
+    band = near_band(mask, 2.0)[0, 0]
+    assert band[4, 4] == 0  # observed cells are not in it
+    assert band[4, 6] == 1 and band[2, 4] == 1  # 2 cells away, on the axes
+    assert band[6, 6] == 0  # 2.83 cells away: outside the disc
+    assert band[5, 5] == 1
+    assert int(band.sum()) == 12  # the 13 cells of a radius-2 disc, less the centre
+    assert not near_band(mask, 0.5).any()

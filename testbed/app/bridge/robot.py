@@ -423,6 +423,7 @@ class RobotStack:
             confidence=None if pred.confidence is None else pred.confidence[0],
             obstacle_prob=None if pred.obstacle_prob is None else pred.obstacle_prob[0],
             threshold=pred.threshold,
+            obstacle_reach=pred.obstacle_reach,
             z_max=g.z_max,
             trajectories=traj,
         )
