@@ -18,7 +18,7 @@ from typing import Literal
 
 import numpy as np
 
-from predictor import evaluate, registry
+from predictor import evaluate, metrics, registry
 from predictor.data.store import DatasetError
 from testbed.core.config import ConfigError
 from testbed.core.runio import ensure_dir
@@ -160,7 +160,10 @@ def run_eval_cmd(ns: EvalArgs) -> int:
         )
         for m in names
     }
-    res = evaluate.run_eval(methods, batch_fn, n_robots, csps, progress=ns.progress)
+    res = evaluate.run_eval(
+        methods, batch_fn, n_robots, csps, progress=ns.progress,
+        near_radius_cells=metrics.NEAR_RADIUS_M / resolution,
+    )
     conds = evaluate.conditions(n_robots, csps)
     evaluate.write_csv(
         res, ds.global_indices[:n], {c: ix for c, ix, _ in conds}, out / "samples.csv"
@@ -168,6 +171,7 @@ def run_eval_cmd(ns: EvalArgs) -> int:
     sig = evaluate.significance(res, ns.reference)
     table = evaluate.markdown_table(res, sig, "unobserved")
     table_map = evaluate.markdown_table(res, sig, "map")
+    table_near = evaluate.markdown_table(res, sig, "near")
     header = (
         f"# Table I — {ns.data} ({ns.split} split, {n} samples)\n\n"
         f"Command: `fourcnet eval --methods {','.join(names)} --data {ns.data} --split "
@@ -177,7 +181,7 @@ def run_eval_cmd(ns: EvalArgs) -> int:
         + (f" --weights-dir {ns.weights_dir}" if ns.weights_dir else "")
         + "`\n\n"
     )
-    (out / "table.md").write_text(header + table + "\n" + table_map)
+    (out / "table.md").write_text(header + table + "\n" + table_near + "\n" + table_map)
     (out / "stats.json").write_text(json.dumps(sig, indent=2) + "\n")
     _figure(methods, batch_fn, conds, ns.figure_samples, out / "figure.png", csps, truth)
     print(table)

@@ -51,6 +51,7 @@ def run_eval(
     csps: tuple[float, ...],
     batch_size: int = 32,
     progress: bool = False,
+    near_radius_cells: float | None = None,
 ) -> EvalResult:
     """Return per-sample metrics of every method on every condition.
 
@@ -80,7 +81,10 @@ def run_eval(
                 # VTS is judged on the trajectories the robots really drove (CSP 100 %), so a
                 # method is not rewarded for the points the radio dropped.
                 full = batch_fn(sel, len(csps) - 1)[3] if k >= 0 else traj
-                vals = metrics.evaluate(pred.image, truth, mask, full, pred.threshold)
+                vals = metrics.evaluate(
+                    pred.image, truth, mask, full, pred.threshold,
+                    near_radius_cells=near_radius_cells,
+                )
                 for key, v in vals.items():
                     acc.setdefault(key, []).append(np.asarray(v, dtype=np.float64))
                 if bar is not None:

@@ -14,7 +14,10 @@ return one value per sample ``[B]``:
 
 A region is a bool mask of the cells to score; ``None`` scores the whole map. A sample with
 an empty region (or no trajectory cells in it, for VTS) gives nan: there is nothing to
-score. ``evaluate`` computes all four over the unobserved region and over the whole map.
+score. ``evaluate`` computes all four over the unobserved region and over the whole map,
+and, given the grid's cell size, over the *near* region: the unobserved cells within
+`NEAR_RADIUS_M` of an observed one, the only predicted obstacles that buy coverage in the
+exploration loop (docs/results.md, session 18).
 """
 
 from __future__ import annotations
@@ -25,6 +28,26 @@ from predictor import fsim as _fsim
 from testbed.core.maps import OBSTACLE_THRESHOLD
 
 TRAJECTORY_LEVEL = 0.5  # trajectory image value above which a cell is on a trajectory
+NEAR_RADIUS_M = 2.0
+"""Metres from the observed cells that bound the near region: an oracle whose obstacles
+count only this near what the robot saw keeps all of its coverage gain over NPE
+(`planner.predicted_reach`, session 18)."""
+
+
+def near_region(observed_mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Return bool ``[B, H, W]``: unobserved cells within ``radius_cells`` (Euclidean, cell
+    centres) of an observed cell of ``observed_mask [B, H, W]``; empty for a sample with
+    nothing observed."""
+    from scipy import ndimage
+
+    observed = np.asarray(observed_mask, bool)
+    if observed.ndim == 2:
+        observed = observed[None]
+    out = np.zeros(observed.shape, bool)
+    for b, m in enumerate(observed):
+        if m.any():
+            out[b] = ~m & (ndimage.distance_transform_edt(~m) <= radius_cells)
+    return out
 
 
 def _region(shape: tuple[int, ...], region: np.ndarray | None) -> np.ndarray:
@@ -105,13 +128,16 @@ def evaluate(
     trajectories: np.ndarray | None = None,
     threshold: float = OBSTACLE_THRESHOLD,
     fsim_metric: bool = True,
+    near_radius_cells: float | None = None,
 ) -> dict[str, np.ndarray]:
     """Return every metric per sample ``[B]``, keyed ``<metric>_unobserved`` / ``<metric>_map``.
 
     Keys: ``mse_*`` (0-255 scale), ``oiou_*``, ``fsim_*`` (unless ``fsim_metric`` is False,
     the costly one) and ``vts_*`` (when ``trajectories`` is given). ``pred`` ``[B, H, W]``,
     ``truth`` ``[B, H, W]`` or ``[H, W]``, ``observed_mask`` bool (True = observed), both
-    batched or 2-D; ``threshold`` is the method's obstacle threshold.
+    batched or 2-D; ``threshold`` is the method's obstacle threshold. With
+    ``near_radius_cells`` (`NEAR_RADIUS_M` over the cell size) also ``<metric>_near``, over
+    `near_region`.
     """
     pred = np.asarray(pred, np.float32)
     if pred.ndim == 2:
@@ -120,14 +146,19 @@ def evaluate(
         raise ValueError(f"evaluate: pred must be [B, H, W], got shape {pred.shape}")
     truth = np.broadcast_to(np.asarray(truth, np.float32), pred.shape)
     unobserved = ~np.broadcast_to(np.asarray(observed_mask, bool), pred.shape)
+    regions: list[tuple[str, np.ndarray | None]] = [("unobserved", unobserved), ("map", None)]
+    if near_radius_cells is not None:
+        near = near_region(np.broadcast_to(np.asarray(observed_mask, bool), pred.shape),
+                           near_radius_cells)
+        regions.append(("near", near))
     out: dict[str, np.ndarray] = {}
-    for label, region in (("unobserved", unobserved), ("map", None)):
+    for label, region in regions:
         out[f"mse_{label}"] = mse(pred, truth, region)
         out[f"oiou_{label}"] = oiou(pred, truth, region, threshold)
         if trajectories is not None:
             out[f"vts_{label}"] = vts(pred, trajectories, region, threshold)
     if fsim_metric:
-        out["fsim_unobserved"], out["fsim_map"] = _fsim.fsim_regions(
-            pred, truth, [unobserved, None]
-        )
+        scores = _fsim.fsim_regions(pred, truth, [r for _, r in regions])
+        for (label, _), score in zip(regions, scores, strict=True):
+            out[f"fsim_{label}"] = score
     return dict(sorted(out.items()))

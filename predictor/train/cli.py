@@ -98,7 +98,7 @@ class TrainArgs:
     unobserved cells, Eq. 12's edge loss on [0, 1] maps) added to the map network's loss."""
     near_weight: float = 0.0
     """map: weight of a second obstacle term, BCE + Dice over the unobserved cells within
-    2 m of observed ones (`regression.NEAR_RADIUS_M`), where predicted obstacles pay in the
+    2 m of observed ones (`metrics.NEAR_RADIUS_M`), where predicted obstacles pay in the
     exploration loop."""
     calibrate_only: bool = False
     """reg/mpn/aem/taem/obstacle/map: refit the weights' threshold and metrics on val; no

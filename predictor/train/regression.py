@@ -13,6 +13,7 @@ import torch
 
 from predictor.forward import map_forward, obstacle_logits, reg_forward
 from predictor.losses import sobel_edges
+from predictor.metrics import NEAR_RADIUS_M
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer
@@ -28,12 +29,6 @@ def masked_edge_l1(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor
     loss restricted to the predicted cells; the Sobel magnitudes of [0, 1] maps)."""
     d = (sobel_edges(pred) - sobel_edges(truth)).abs()
     return (d * region).sum() / region.sum().clamp_min(1.0)
-
-
-NEAR_RADIUS_M = 2.0
-"""Metres from the observed cells within which `near_band` lies: session 18 measured that an
-oracle whose obstacles count only this near what the robot saw keeps all of its coverage gain
-over NPE (docs/results.md)."""
 
 
 def near_band(mask: torch.Tensor, radius_cells: float) -> torch.Tensor:

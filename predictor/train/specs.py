@@ -196,7 +196,7 @@ def _fit_map(job: Job) -> Trained:
         meta["loss"] += f" + {a.edge_weight:g} sobel"
         meta["edge_weight"] = a.edge_weight
     if a.near_weight:
-        from predictor.train.regression import NEAR_RADIUS_M
+        from predictor.metrics import NEAR_RADIUS_M
 
         meta["loss"] += f" + {a.near_weight:g} (bce+dice within {NEAR_RADIUS_M:g} m)"
         meta["near_weight"] = a.near_weight

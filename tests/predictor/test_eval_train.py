@@ -54,6 +54,9 @@ def test_eval_writes_table_csv_stats_and_figure(data, tmp_path, capsys):
     for m in ("npe", "inpaint", "inpaint-ns"):
         assert f"| {m} |" in table
     assert "CSP 25%" in table and "CSP 100%" in table and "Wilcoxon" in table
+    # Three blocks: unobserved cells, those within 2 m of observed ones (near), the map.
+    assert "over the unobserved region" in table and "over the near region" in table
+    assert table.index("near region") < table.index("over the map region")
     rows = list(csv.DictReader(open(out / "samples.csv")))
     n_single = sum(1 for r in rows if r["condition"] == "1 robot") // 3
     n_multi = sum(1 for r in rows if r["condition"].endswith("CSP 25%")) // 3
@@ -65,6 +68,7 @@ def test_eval_writes_table_csv_stats_and_figure(data, tmp_path, capsys):
         if r["sample"] == rows[0]["sample"] and r["condition"] == rows[0]["condition"]
     }
     assert all(v >= 0 for v in vals.values())
+    assert {"oiou_near", "mse_near", "fsim_near"} <= set(rows[0])
     stats = json.loads((out / "stats.json").read_text())
     assert stats["friedman"] and stats["reference"] == "inpaint"
     assert (out / "figure.png").stat().st_size > 1000

@@ -195,3 +195,22 @@ def test_fsim_accepts_views_torch_cannot_wrap(rng: np.random.Generator) -> None:
     assert_allclose(flipped, metrics.fsim(x[2:], y[2:]))
     shared = metrics.fsim(x, np.broadcast_to(y[0], x.shape))  # read-only broadcast view
     assert_allclose(shared[0], metrics.fsim(x[:1], y[:1])[0])
+
+
+def test_near_region_metrics_score_only_cells_next_to_observed_ones() -> None:
+    truth = np.zeros((1, 20, 20), np.float32)
+    truth[0, :, 11] = 1.0  # a wall 2 cells from the observed half
+    truth[0, :, 18] = 1.0  # one 9 cells from it
+    mask = np.zeros((1, 20, 20), bool)
+    mask[0, :, :9] = True
+    near = metrics.near_region(mask, 3.0)
+    assert near[0, :, 9:12].all() and not near[0, :, 12:].any() and not near[0, :, :9].any()
+    assert not metrics.near_region(np.zeros((1, 4, 4), bool), 3.0).any()
+    # A prediction with only the near wall: perfect near, half the unobserved walls.
+    pred = truth.copy()
+    pred[0, :, 18] = 0.0
+    out = metrics.evaluate(pred, truth, mask, threshold=0.8, near_radius_cells=3.0)
+    assert out["oiou_near"][0] == pytest.approx(1.0)
+    assert out["oiou_unobserved"][0] == pytest.approx(0.5)
+    assert out["mse_near"][0] == 0.0 and out["mse_unobserved"][0] > 0
+    assert {"fsim_near", "fsim_unobserved", "fsim_map"} <= set(out)
