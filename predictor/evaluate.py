@@ -159,9 +159,14 @@ def markdown_table(res: EvalResult, sig: dict[str, Any], region: str = "unobserv
             cells = []
             for c in cols:
                 v = vals.get(c, np.array([np.nan]))
+                total = len(v)
                 v = v[np.isfinite(v)]
-                # Undefined everywhere (e.g. VTS without trajectories) is shown as a dash.
-                cells.append(f"{v.mean():.4g} ± {v.std():.3g}" if len(v) else "—")
+                # Undefined everywhere (e.g. VTS without trajectories) is shown as a dash;
+                # defined on only some samples, the cell says on how many.
+                cell = f"{v.mean():.4g} ± {v.std():.3g}" if len(v) else "—"
+                if 0 < len(v) < total:
+                    cell += f" (n = {len(v)} of {total})"
+                cells.append(cell)
             lines.append(
                 f"| {cond} | {m} | {res.thresholds.get(m, float('nan')):.2f} | "
                 f"{res.seconds_per_sample.get(m, float('nan')):.4f} | " + " | ".join(cells) + " |"

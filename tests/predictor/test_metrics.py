@@ -214,3 +214,25 @@ def test_near_region_metrics_score_only_cells_next_to_observed_ones() -> None:
     assert out["oiou_unobserved"][0] == pytest.approx(0.5)
     assert out["mse_near"][0] == 0.0 and out["mse_unobserved"][0] > 0
     assert {"fsim_near", "fsim_unobserved", "fsim_map"} <= set(out)
+
+
+def test_table_cell_says_on_how_many_samples_a_metric_is_defined() -> None:
+    from predictor import evaluate
+
+    res = evaluate.EvalResult(
+        values={
+            ("m", "2-6 robots, CSP 100%"): {
+                "mse_unobserved": np.array([1.0, 3.0, 5.0, 7.0]),
+                "oiou_unobserved": np.array([0.5, 0.5, 0.5, 0.5]),
+                "fsim_unobserved": np.full(4, np.nan),
+                "vts_unobserved": np.array([np.nan, 1.0, np.nan, 0.5]),
+            }
+        },
+        seconds_per_sample={"m": 0.01},
+        thresholds={"m": 0.6},
+    )
+    row = [ln for ln in evaluate.markdown_table(res, {}).splitlines() if ln.startswith("| 2-6")]
+    cells = [c.strip() for c in row[0].strip("|").split("|")]
+    assert cells[4] == "4 ± 2.24"  # every sample defined: no count
+    assert cells[6] == "—"  # defined on none
+    assert cells[7] == "0.75 ± 0.25 (n = 2 of 4)"
