@@ -145,8 +145,8 @@ class PlannerConfig:
     """Metres from the robot's observed cells within which a predicted obstacle counts
     (blocks, occludes, is worth nothing to see, as `predicted_obstacles` says); farther
     ones count as free ground at the mean observed height, as NPE assumes. None (the
-    default) leaves it to the predictor (`Prediction.obstacle_reach`: the shipped 4cnet
-    states its own, the other methods none, so all of their obstacles count); a number
+    default) leaves it to the predictor (`Prediction.obstacle_reach`; no shipped predictor
+    states one, so all of their obstacles count); a number
     overrides the predictor's, for every method (an oracle's too). A learned predictor's
     obstacles next to what it saw continue what it saw; far from it they are placed at
     close to the base rate (docs/results.md, session 18). In [0, 50]; 0 keeps none (NPE's

@@ -290,3 +290,20 @@ def test_near_band_is_the_unobserved_disc_around_observed_cells():
     assert band[5, 5] == 1
     assert int(band.sum()) == 12  # the 13 cells of a radius-2 disc, less the centre
     assert not near_band(mask, 0.5).any()
+
+
+def test_near_band_trains_the_region_eval_scores():
+    """`--near-weight`'s band (torch, on the training device) and `fourcnet eval`'s near
+    region (numpy) are two implementations of one definition: they must agree."""
+    import torch
+
+    from predictor import metrics
+    from predictor.train.regression import near_band
+
+    rng = np.random.default_rng(0)
+    observed = rng.random((3, 24, 24)) < 0.05
+    for radius in (1.0, 2.5, 8.53):
+        band = near_band(torch.from_numpy(observed[:, None].astype(np.float32)), radius)
+        np.testing.assert_array_equal(
+            band[:, 0].numpy().astype(bool), metrics.near_region(observed, radius)
+        )
