@@ -252,6 +252,13 @@ class PlannerConfig:
     lookahead: float = 0.5
     """Distance in metres from the robot of the band point the controller steers to; > 0."""
 
+    lookahead_observed: float | None = None
+    """Distance in metres the controller steers to instead of `lookahead` when the straight
+    line from the robot to that band point crosses only cells the robot has observed and that
+    lie farther than `robot_radius` from every observed obstacle (the latest plan's map);
+    elsewhere `lookahead` holds. The rule reads observations only, so it is the same for
+    every predictor; None (default) keeps `lookahead` everywhere. >= `lookahead` and <= 10."""
+
     replan_improvement: float = 0.3
     """A new goal replaces the held one only if its utility beats the held goal's by this
     fraction of the held utility's magnitude (dimensionless); 0 to 10. 0.3 since session 15
@@ -327,6 +334,8 @@ class PlannerConfig:
         check("band_influence", 0.0, 5.0, lo_open=True)
         check_int("band_iterations", 0, 1000)
         check("lookahead", 0.0, 10.0, lo_open=True)
+        if self.lookahead_observed is not None:
+            check("lookahead_observed", self.lookahead, 10.0)
         check("replan_improvement", 0.0, 10.0)
         check("stuck_timeout", 0.0, 1e4, lo_open=True)
         if self.give_up_time is not None:

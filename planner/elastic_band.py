@@ -177,16 +177,22 @@ class ElasticBand:
         return deform_band(nodes, obstacles, cfg, fix_end=reaches_end)
 
     def command(
-        self, pose: tuple[float, float, float], band: np.ndarray, obstacle_xy: np.ndarray
+        self,
+        pose: tuple[float, float, float],
+        band: np.ndarray,
+        obstacle_xy: np.ndarray,
+        lookahead: float | None = None,
     ) -> tuple[float, float]:
         """Return ``(v in m/s, omega in rad/s)`` steering along `band`, within the limits.
 
         omega = yaw_gain * heading error to the lookahead node, clipped to max_yaw_rate;
         v = max_speed * cos(heading error), zero beyond turn_in_place_angle, scaled down near
         the band's end and by the free distance ahead of the body; zero when an obstacle point
-        is within robot_radius in front.
+        is within robot_radius in front. `lookahead` (m) replaces `config.lookahead` as the
+        distance of the node steered to (the slowdown near the band's end keeps the config's).
         """
         cfg = self.config
+        reach = cfg.lookahead if lookahead is None else float(lookahead)
         x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
         band = np.asarray(band, dtype=np.float64).reshape(-1, 2)
         if band.shape[0] < 2:
@@ -195,7 +201,7 @@ class ElasticBand:
         dist = np.hypot(rel[:, 0], rel[:, 1])
         if dist[-1] < 1e-6:
             return 0.0, 0.0
-        ahead = np.nonzero(dist >= cfg.lookahead)[0]
+        ahead = np.nonzero(dist >= reach)[0]
         target = rel[ahead[0]] if ahead.size else rel[-1]
         error = wrap_angle(math.atan2(target[1], target[0]) - yaw)
         omega = float(np.clip(cfg.yaw_gain * error, -cfg.max_yaw_rate, cfg.max_yaw_rate))

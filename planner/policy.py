@@ -30,6 +30,7 @@ from planner.utility import (
     evaluate_lane,
     sweep_gain,
 )
+from testbed.core.grid import inflate_obstacles
 
 _PROGRESS_WINDOW = 30  # path points searched ahead of the last progress index per tick
 _PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stuck timer
@@ -76,6 +77,15 @@ def _rear_blocked(pose: tuple[float, float, float], obstacle_xy: np.ndarray) -> 
     return bool(lane.any() and behind[lane].min() <= _REAR_EXTENT + _REAR_MARGIN)
 
 
+def clear_observed(belief: Belief, radius: float) -> np.ndarray:
+    """Return bool ``[H, W]``: observed cells farther than `radius` metres from every
+    observed obstacle. Predicted cells never count, so the mask is the same whatever the
+    predictor filled in (`PlannerConfig.lookahead_observed`)."""
+    observed = np.asarray(belief.observed, dtype=bool)
+    seen_obstacles = observed & belief.obstacles
+    return observed & ~inflate_obstacles(seen_obstacles, radius / belief.resolution)
+
+
 class ExplorationPolicy:
     """One robot's exploration policy: goal selection (Eq. 15-17) and elastic-band control."""
 
@@ -105,6 +115,10 @@ class ExplorationPolicy:
         self._anchor: np.ndarray | None = None  # where the give-up timer started
         self._still = 0.0  # seconds holding a goal within _GIVE_UP_RADIUS of the anchor
         self._gave_up = False
+        # Observed cells clear of observed obstacles at the last plan, and the grid's frame:
+        # where `lookahead_observed` may steer further (None while the option is off).
+        self._clear_seen: np.ndarray | None = None
+        self._clear_frame: tuple[float, float, float] = (1.0, 0.0, 0.0)
 
     @property
     def goal(self) -> Candidate | None:
@@ -181,6 +195,9 @@ class ExplorationPolicy:
         start = (int(np.clip(start[0], 0, rows - 1)), int(np.clip(start[1], 0, cols - 1)))
         sweeping = cfg.utility == "visibility"
         field = cost_field(belief, start, cfg, energy_left)
+        if cfg.lookahead_observed is not None:
+            self._clear_seen = clear_observed(belief, cfg.robot_radius)
+            self._clear_frame = (belief.resolution, *map(float, belief.origin))
         sweep = sweep_gain(belief, cfg, energy_left) if sweeping else None
         frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
         skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
@@ -320,10 +337,33 @@ class ExplorationPolicy:
         if self._backoff > 0.0:
             self._backoff -= dt
             return self._backoff_cmd
-        v, omega = self.band.command(pose, self._band_xy, obstacle_xy)
+        v, omega = self.band.command(pose, self._band_xy, obstacle_xy, self._lookahead(pose))
         if v < 0.0 and self.config.roll_guard:
             self._backoff, self._backoff_cmd = _BACKOFF_HOLD - dt, (v, 0.0)
         return v, omega
+
+    def _lookahead(self, pose: tuple[float, float, float]) -> float | None:
+        """Return `lookahead_observed` when the straight line to the band point that far
+        ahead crosses only clear observed cells (`clear_observed`), else None (the config's
+        `lookahead`)."""
+        far = self.config.lookahead_observed
+        if far is None or self._clear_seen is None or self._band_xy.shape[0] < 2:
+            return None
+        robot = np.asarray(pose[:2], dtype=np.float64)
+        dist = np.hypot(*(self._band_xy - robot).T)
+        ahead = np.nonzero(dist >= far)[0]
+        if ahead.size == 0:
+            return None  # the band ends nearer: the default steers to its end anyway
+        target = self._band_xy[ahead[0]]
+        resolution, ox, oy = self._clear_frame
+        steps = max(2, int(math.ceil(float(dist[ahead[0]]) / (0.5 * resolution))) + 1)
+        line = robot[None, :] + np.linspace(0.0, 1.0, steps)[:, None] * (target - robot)
+        cols = np.floor((line[:, 0] - ox) / resolution).astype(np.int64)
+        rows = np.floor((line[:, 1] - oy) / resolution).astype(np.int64)
+        h, w = self._clear_seen.shape
+        if (rows < 0).any() or (cols < 0).any() or (rows >= h).any() or (cols >= w).any():
+            return None
+        return far if bool(self._clear_seen[rows, cols].all()) else None
 
     def _held_in_place(self, robot_xy: np.ndarray, dt: float) -> bool:
         """Advance the give-up timer; return True once it passes `give_up_time`."""

@@ -46,6 +46,8 @@ def test_custom_weights_override_the_preset():
         ("band_influence", 0.0),
         ("band_iterations", -1),
         ("lookahead", 0.0),
+        ("lookahead_observed", 0.3),  # under the default lookahead 0.5
+        ("lookahead_observed", 11.0),
         ("replan_improvement", -0.1),
         ("predicted_reach", -1.0),
         ("predicted_reach", 60.0),

@@ -201,3 +201,48 @@ def test_a_wheel_climbing_tilts_the_body_and_the_robot_backs_off_straight():
     blind = ExplorationPolicy(PlannerConfig(utility="paper", roll_guard=True))
     blind.plan(east_unknown_belief(), pose, energy_left=100.0)
     assert blind.control(pose, np.zeros((0, 2)), dt=0.1)[0] > 0.0
+
+
+def _bent_path_policy(observed_cols: slice, obstacle_at: tuple[int, int] | None = None):
+    """A policy holding a path that runs 1 m east from (1.0, 1.0) and then north: a corner
+    the controller cuts when it aims far enough ahead. Observed are the columns given."""
+    cfg = PlannerConfig(lookahead=0.3, lookahead_observed=1.3, band_iterations=0)
+    policy = ExplorationPolicy(cfg)
+    observed = np.zeros((60, 60), dtype=bool)
+    observed[:, observed_cols] = True
+    image = np.zeros((60, 60), np.float32)
+    if obstacle_at is not None:
+        image[obstacle_at] = 1.0
+    belief = Belief(image, observed, RES)
+    policy.plan(belief, (1.0, 1.0, 0.0), energy_left=100.0)  # stores the clear cells
+    east = np.stack([np.linspace(1.0, 2.0, 11), np.full(11, 1.0)], axis=1)
+    north = np.stack([np.full(10, 2.0), np.linspace(1.1, 2.0, 10)], axis=1)
+    policy._path_xy = np.concatenate([east, north])
+    policy._goal_xy = policy._path_xy[-1].copy()
+    return policy
+
+
+def test_lookahead_observed_aims_further_only_over_clear_observed_cells():
+    pose = (1.0, 1.0, 0.0)
+    # Everything observed and free: the controller steers at the band point 1.3 m ahead, past
+    # the corner, so it turns left already (omega > 0).
+    seen = _bent_path_policy(slice(0, 60))
+    _, omega_seen = seen.control(pose, np.zeros((0, 2)))
+    assert seen._lookahead(pose) == 1.3
+    assert omega_seen > 0.05
+    # The corner's ground unobserved (x >= 1.5 m): the default 0.3 m holds, straight ahead.
+    unseen = _bent_path_policy(slice(0, 15))
+    _, omega_unseen = unseen.control(pose, np.zeros((0, 2)))
+    assert unseen._lookahead(pose) is None
+    assert abs(omega_unseen) < 1e-6
+    # Observed everywhere, but an observed obstacle beside the cut chord: default again.
+    blocked = _bent_path_policy(slice(0, 60), obstacle_at=(13, 16))
+    blocked.control(pose, np.zeros((0, 2)))
+    assert blocked._lookahead(pose) is None
+
+
+def test_lookahead_observed_off_by_default_steers_as_before():
+    policy = ExplorationPolicy()
+    assert policy.config.lookahead_observed is None
+    policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
+    assert policy._lookahead((1.5, 3.0, 0.0)) is None
