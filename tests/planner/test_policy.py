@@ -241,8 +241,14 @@ def test_lookahead_observed_aims_further_only_over_clear_observed_cells():
     assert blocked._lookahead(pose) is None
 
 
-def test_lookahead_observed_off_by_default_steers_as_before():
-    policy = ExplorationPolicy()
-    assert policy.config.lookahead_observed is None
-    policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
-    assert policy._lookahead((1.5, 3.0, 0.0)) is None
+def test_lookahead_observed_none_steers_at_lookahead_only():
+    assert ExplorationPolicy().config.lookahead_observed == 1.0  # the default since session 20
+    policy = _bent_path_policy(slice(0, 60))
+    cfg = PlannerConfig(lookahead=0.3, lookahead_observed=None, band_iterations=0)
+    off = ExplorationPolicy(cfg)
+    off._clear_seen, off._path_xy, off._goal_xy = (
+        policy._clear_seen, policy._path_xy, policy._goal_xy
+    )
+    _, omega = off.control((1.0, 1.0, 0.0), np.zeros((0, 2)))
+    assert off._lookahead((1.0, 1.0, 0.0)) is None
+    assert abs(omega) < 1e-6  # straight at the point 0.3 m ahead, before the corner

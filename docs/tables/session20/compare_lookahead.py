@@ -1,7 +1,13 @@
-"""Set session 20's lookahead_observed rows beside the defaults (session 15) and session 19's
-plain lookahead 0.8, trial by trial: efficiency, coverage and robots rolled over.
+"""Set session 20's lookahead_observed rows beside the defaults, trial by trial: efficiency,
+coverage and robots rolled over.
 
-    python docs/tables/session20/compare_lookahead.py runs/out/lookahead_observed_s20/results.csv
+    cd docs/tables/session20
+    python compare_lookahead.py lookahead_observed.csv
+    python compare_lookahead.py lookahead_observed_check.csv
+
+The defaults are session 15's rows of the same trials (seeds 0-3) or, when the file has them,
+its own rows at lookahead_observed 0.5 (= the default lookahead, so the default steering);
+session 19's plain lookahead 0.8 is shown where it ran (seeds 0-3).
 """
 
 from __future__ import annotations
@@ -31,6 +37,9 @@ def main(new_csv: str) -> None:
     base, plain = by_key(rows(BASE)), by_key(rows(PLAIN))
     new = rows(Path(new_csv))
     values = sorted({r["planner.lookahead_observed"] for r in new}, key=float)
+    if "0.5" in values:
+        base = by_key([r for r in new if r["planner.lookahead_observed"] == "0.5"])
+        values.remove("0.5")
     print("| lookahead_observed | method | size | budget | n | efficiency default → new (p) "
           "| coverage Δ | plain 0.8 efficiency | rolled over default / plain 0.8 / new |")
     print("|---|---|---|---|---|---|---|---|---|")
