@@ -77,6 +77,19 @@ def _rear_blocked(pose: tuple[float, float, float], obstacle_xy: np.ndarray) -> 
     return bool(lane.any() and behind[lane].min() <= _REAR_EXTENT + _REAR_MARGIN)
 
 
+def _near_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float) -> bool:
+    """Return True when a point of `points` ``[M, 2]`` lies within `radius` of segment a-b."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] == 0:
+        return False
+    ab = b - a
+    denom = float(ab @ ab)
+    t = np.zeros(pts.shape[0]) if denom <= 0.0 else np.clip((pts - a) @ ab / denom, 0.0, 1.0)
+    closest = a[None, :] + t[:, None] * ab[None, :]
+    gap = pts - closest
+    return bool((np.einsum("ij,ij->i", gap, gap) < radius * radius).any())
+
+
 def clear_observed(belief: Belief, radius: float) -> np.ndarray:
     """Return bool ``[H, W]``: observed cells farther than `radius` metres from every
     observed obstacle. Predicted cells never count, so the mask is the same whatever the
@@ -337,15 +350,21 @@ class ExplorationPolicy:
         if self._backoff > 0.0:
             self._backoff -= dt
             return self._backoff_cmd
-        v, omega = self.band.command(pose, self._band_xy, obstacle_xy, self._lookahead(pose))
+        reach = self._lookahead(pose, obstacle_xy)
+        v, omega = self.band.command(pose, self._band_xy, obstacle_xy, reach)
         if v < 0.0 and self.config.roll_guard:
             self._backoff, self._backoff_cmd = _BACKOFF_HOLD - dt, (v, 0.0)
         return v, omega
 
-    def _lookahead(self, pose: tuple[float, float, float]) -> float | None:
+    def _lookahead(
+        self, pose: tuple[float, float, float], obstacle_xy: np.ndarray | None = None
+    ) -> float | None:
         """Return `lookahead_observed` when the straight line to the band point that far
-        ahead crosses only clear observed cells (`clear_observed`), else None (the config's
-        `lookahead`)."""
+        ahead crosses only clear observed cells (`clear_observed`) and passes every point of
+        `obstacle_xy` ``[M, 2]`` (the latest scan's, m) by more than `robot_radius`, else None
+        (the config's `lookahead`). The scan catches what the last plan's map had not
+        (session 20: without it, robots in the garden worlds clipped obstacles, 10 roll-overs
+        in Table II's 324 trials against 2)."""
         far = self.config.lookahead_observed
         if far is None or self._clear_seen is None or self._band_xy.shape[0] < 2:
             return None
@@ -363,7 +382,13 @@ class ExplorationPolicy:
         h, w = self._clear_seen.shape
         if (rows < 0).any() or (cols < 0).any() or (rows >= h).any() or (cols >= w).any():
             return None
-        return far if bool(self._clear_seen[rows, cols].all()) else None
+        if not bool(self._clear_seen[rows, cols].all()):
+            return None
+        if obstacle_xy is not None and _near_segment(
+            obstacle_xy, robot, target, self.config.robot_radius
+        ):
+            return None
+        return far
 
     def _held_in_place(self, robot_xy: np.ndarray, dt: float) -> bool:
         """Advance the give-up timer; return True once it passes `give_up_time`."""

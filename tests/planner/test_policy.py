@@ -239,6 +239,10 @@ def test_lookahead_observed_aims_further_only_over_clear_observed_cells():
     blocked = _bent_path_policy(slice(0, 60), obstacle_at=(13, 16))
     blocked.control(pose, np.zeros((0, 2)))
     assert blocked._lookahead(pose) is None
+    # The map clear, but the latest scan has a point beside the chord: default again.
+    scan = np.array([[1.65, 1.45]])
+    assert seen._lookahead(pose, scan) is None
+    assert seen._lookahead(pose, np.array([[1.0, 2.5]])) == 1.3  # far from the chord
 
 
 def test_lookahead_observed_none_steers_at_lookahead_only():
