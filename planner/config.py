@@ -252,13 +252,14 @@ class PlannerConfig:
     lookahead: float = 0.5
     """Distance in metres from the robot of the band point the controller steers to; > 0."""
 
-    lookahead_observed: float | None = 1.0
+    lookahead_observed: float | None = None
     """Distance in metres the controller steers to instead of `lookahead` when the straight
     line from the robot to that band point crosses only cells the robot has observed and that
     lie farther than `robot_radius` from every observed obstacle (the latest plan's map);
     elsewhere `lookahead` holds. The rule reads observations only, so it is the same for
-    every predictor; None keeps `lookahead` everywhere (the behaviour before session 20).
-    >= `lookahead` and <= 10. 1.0 since session 20."""
+    every predictor; None (default) keeps `lookahead` everywhere. >= `lookahead` and <= 10.
+    Session 20: 1.0 meets the oracle's efficiency target in the sparse world but rolls more
+    robots over in the garden worlds, so it is off by default (docs/results.md)."""
 
     replan_improvement: float = 0.3
     """A new goal replaces the held one only if its utility beats the held goal's by this

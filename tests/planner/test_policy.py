@@ -246,7 +246,7 @@ def test_lookahead_observed_aims_further_only_over_clear_observed_cells():
 
 
 def test_lookahead_observed_none_steers_at_lookahead_only():
-    assert ExplorationPolicy().config.lookahead_observed == 1.0  # the default since session 20
+    assert ExplorationPolicy().config.lookahead_observed is None  # off by default
     policy = _bent_path_policy(slice(0, 60))
     cfg = PlannerConfig(lookahead=0.3, lookahead_observed=None, band_iterations=0)
     off = ExplorationPolicy(cfg)
