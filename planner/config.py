@@ -255,8 +255,9 @@ class PlannerConfig:
     lookahead_observed: float | None = None
     """Distance in metres the controller steers to instead of `lookahead` when the straight
     line from the robot to that band point crosses only cells the robot has observed and that
-    lie farther than `robot_radius` from every observed obstacle (the latest plan's map);
-    elsewhere `lookahead` holds. The rule reads observations only, so it is the same for
+    lie farther than `robot_radius` from every observed obstacle (the latest plan's map), and
+    passes every point of the latest scan by more than `robot_radius`; elsewhere `lookahead`
+    holds. The rule reads observations only, so it is the same for
     every predictor; None (default) keeps `lookahead` everywhere. >= `lookahead` and <= 10.
     Session 20: 1.0 meets the oracle's efficiency target in the sparse world but rolls more
     robots over in the garden worlds, so it is off by default (docs/results.md)."""

@@ -31,6 +31,7 @@ from planner.utility import (
     sweep_gain,
 )
 from testbed.core.grid import inflate_obstacles
+from testbed.core.maps import GridMap
 
 _PROGRESS_WINDOW = 30  # path points searched ahead of the last progress index per tick
 _PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stuck timer
@@ -128,10 +129,10 @@ class ExplorationPolicy:
         self._anchor: np.ndarray | None = None  # where the give-up timer started
         self._still = 0.0  # seconds holding a goal within _GIVE_UP_RADIUS of the anchor
         self._gave_up = False
-        # Observed cells clear of observed obstacles at the last plan, and the grid's frame:
-        # where `lookahead_observed` may steer further (None while the option is off).
+        # Observed cells clear of observed obstacles at the last plan, and that plan's grid
+        # (its frame): where `lookahead_observed` may steer further (None while it is off).
         self._clear_seen: np.ndarray | None = None
-        self._clear_frame: tuple[float, float, float] = (1.0, 0.0, 0.0)
+        self._clear_grid: GridMap | None = None
 
     @property
     def goal(self) -> Candidate | None:
@@ -210,7 +211,7 @@ class ExplorationPolicy:
         field = cost_field(belief, start, cfg, energy_left)
         if cfg.lookahead_observed is not None:
             self._clear_seen = clear_observed(belief, cfg.robot_radius)
-            self._clear_frame = (belief.resolution, *map(float, belief.origin))
+            self._clear_grid = belief.grid
         sweep = sweep_gain(belief, cfg, energy_left) if sweeping else None
         frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
         skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
@@ -366,7 +367,8 @@ class ExplorationPolicy:
         (session 20: without it, robots in the garden worlds clipped obstacles, 10 roll-overs
         in Table II's 324 trials against 2)."""
         far = self.config.lookahead_observed
-        if far is None or self._clear_seen is None or self._band_xy.shape[0] < 2:
+        grid = self._clear_grid
+        if far is None or self._clear_seen is None or grid is None or self._band_xy.shape[0] < 2:
             return None
         robot = np.asarray(pose[:2], dtype=np.float64)
         dist = np.hypot(*(self._band_xy - robot).T)
@@ -374,15 +376,12 @@ class ExplorationPolicy:
         if ahead.size == 0:
             return None  # the band ends nearer: the default steers to its end anyway
         target = self._band_xy[ahead[0]]
-        resolution, ox, oy = self._clear_frame
-        steps = max(2, int(math.ceil(float(dist[ahead[0]]) / (0.5 * resolution))) + 1)
+        steps = max(2, int(math.ceil(float(dist[ahead[0]]) / (0.5 * grid.resolution))) + 1)
         line = robot[None, :] + np.linspace(0.0, 1.0, steps)[:, None] * (target - robot)
-        cols = np.floor((line[:, 0] - ox) / resolution).astype(np.int64)
-        rows = np.floor((line[:, 1] - oy) / resolution).astype(np.int64)
-        h, w = self._clear_seen.shape
-        if (rows < 0).any() or (cols < 0).any() or (rows >= h).any() or (cols >= w).any():
+        cells = grid.world_to_cell(line)
+        if not bool(grid.in_bounds(cells).all()):
             return None
-        if not bool(self._clear_seen[rows, cols].all()):
+        if not bool(self._clear_seen[cells[:, 0], cells[:, 1]].all()):
             return None
         if obstacle_xy is not None and _near_segment(
             obstacle_xy, robot, target, self.config.robot_radius

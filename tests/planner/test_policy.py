@@ -250,9 +250,8 @@ def test_lookahead_observed_none_steers_at_lookahead_only():
     policy = _bent_path_policy(slice(0, 60))
     cfg = PlannerConfig(lookahead=0.3, lookahead_observed=None, band_iterations=0)
     off = ExplorationPolicy(cfg)
-    off._clear_seen, off._path_xy, off._goal_xy = (
-        policy._clear_seen, policy._path_xy, policy._goal_xy
-    )
+    off._clear_seen, off._clear_grid = policy._clear_seen, policy._clear_grid
+    off._path_xy, off._goal_xy = policy._path_xy, policy._goal_xy
     _, omega = off.control((1.0, 1.0, 0.0), np.zeros((0, 2)))
     assert off._lookahead((1.0, 1.0, 0.0)) is None
     assert abs(omega) < 1e-6  # straight at the point 0.3 m ahead, before the corner
