@@ -133,6 +133,16 @@ class PlannerConfig:
     speed against a trunk at its wheel until it rolled over. Off by default (docs/results.md:
     measured against the sweep limit, not yet in Table II)."""
 
+    stall_guard: bool = False
+    """Local control: back off straight for 0.5 s (ended early by a point just behind the
+    body) when, for two ticks in a row, the robot commanded at least 0.5 m/s forward and the
+    body advanced less than 40 % of it, with a scan point within `robot_radius` + 0.1 m.
+    The wheels are then pushing against an obstacle beside the bumper lane, and held there
+    at full command a wheel climbs it (session 21: each of the roll-overs traced in Table II's
+    garden world, after 2-10 such ticks at 0.2-0.3 m/s). Needs a pose that follows the body
+    (ground truth, GPS or visual odometry: the trial and the bridge pass one), not wheel
+    odometry, which would report the commanded speed."""
+
     predicted_obstacles: PredictedObstacles = "block"
     """What an obstacle the predictor placed in unobserved space does. ``"block"``
     (default): it blocks paths (inflated like an observed one), occludes the visibility

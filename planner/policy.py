@@ -45,6 +45,15 @@ _BACKOFF_HOLD = 0.5
 # backs off straight: a wheel climbing an obstacle beside the lane (which the bumper lane
 # does not see) tilts the body 5-7 degrees per 0.1 s tick; driving over terrain, under 1.
 _TILT_RISE = math.radians(3.0)
+# `stall_guard`: a tick stalls when the robot commanded at least _STALL_MIN_V forward and the
+# body advanced less than _STALL_SHARE of it, with a scan point within robot_radius +
+# _STALL_MARGIN; _STALL_TICKS stalled ticks in a row back it off. Accelerating from rest or out
+# of a turn gives single stalled ticks (session 21's traces); pushing against a trunk beside
+# the lane gives runs of 2-10 at 0.2-0.3 m/s before the wheel climbs it.
+_STALL_MIN_V = 0.5
+_STALL_SHARE = 0.4
+_STALL_MARGIN = 0.1
+_STALL_TICKS = 2
 
 
 _BODY_POINTS = 12  # points on the circle that stands for a teammate's body
@@ -117,6 +126,9 @@ class ExplorationPolicy:
         self._last_tilt: float | None = None
         self._last_v = 0.0
         self._tilt_backoffs = 0
+        self._last_pose: tuple[float, float, float] | None = None
+        self._stall_ticks = 0
+        self._stall_backoffs = 0
         self._best_gap = math.inf
         self._stalled = 0.0
         self._abandoned = 0
@@ -260,6 +272,11 @@ class ExplorationPolicy:
         """Return how many times the tilt guard backed the robot off (`control`'s tilt)."""
         return self._tilt_backoffs
 
+    @property
+    def stall_backoffs(self) -> int:
+        """Return how many times the stall guard backed the robot off (`stall_guard`)."""
+        return self._stall_backoffs
+
     def control(
         self,
         pose: tuple[float, float, float],
@@ -283,7 +300,32 @@ class ExplorationPolicy:
         """
         v, omega = self._control(pose, obstacle_xy, dt, teammate_xy, tilt)
         self._last_tilt, self._last_v = tilt, v
+        self._last_pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         return v, omega
+
+    def _stalled_tick(
+        self, pose: tuple[float, float, float], obstacle_xy: np.ndarray, dt: float
+    ) -> bool:
+        """Count `stall_guard`'s stalled ticks; return True when a run reaches _STALL_TICKS."""
+        last = self._last_pose
+        if last is None or self._last_v < _STALL_MIN_V or dt <= 0.0:
+            self._stall_ticks = 0
+            return False
+        advance = (
+            (pose[0] - last[0]) * math.cos(last[2]) + (pose[1] - last[1]) * math.sin(last[2])
+        ) / dt
+        points = np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2)
+        near = points.shape[0] > 0 and float(
+            np.min(np.hypot(points[:, 0] - pose[0], points[:, 1] - pose[1]))
+        ) < self.config.robot_radius + _STALL_MARGIN
+        if near and advance < _STALL_SHARE * self._last_v:
+            self._stall_ticks += 1
+        else:
+            self._stall_ticks = 0
+        if self._stall_ticks >= _STALL_TICKS:
+            self._stall_ticks = 0
+            return True
+        return False
 
     def _control(
         self,
@@ -345,6 +387,11 @@ class ExplorationPolicy:
         )
         if climbing:
             self._tilt_backoffs += 1
+            self._backoff, self._backoff_cmd = _BACKOFF_HOLD, (-_BACKOFF_SPEED, 0.0)
+        if self.config.stall_guard and self._backoff <= 0.0 and self._stalled_tick(
+            pose, obstacle_xy, dt
+        ):
+            self._stall_backoffs += 1
             self._backoff, self._backoff_cmd = _BACKOFF_HOLD, (-_BACKOFF_SPEED, 0.0)
         if self._backoff > 0.0 and _rear_blocked(pose, obstacle_xy):
             self._backoff = 0.0  # never back into what lies behind

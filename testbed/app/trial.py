@@ -402,6 +402,7 @@ class Trial:
                 "goals_reached": len(self.policies[i].reached_xy) - self.policies[i].abandoned,
                 "goals_abandoned": self.policies[i].abandoned,
                 "tilt_backoffs": self.policies[i].tilt_backoffs,
+                "stall_backoffs": self.policies[i].stall_backoffs,
                 "gave_up": self.policies[i].gave_up,
                 "tipped_over": bool(sim.tipped[i]),
                 "tipped_at": float(sim.tipped_at[i]) if sim.tipped[i] else None,

@@ -203,6 +203,39 @@ def test_a_wheel_climbing_tilts_the_body_and_the_robot_backs_off_straight():
     assert blind.control(pose, np.zeros((0, 2)), dt=0.1)[0] > 0.0
 
 
+def test_a_body_held_against_a_point_while_the_wheels_drive_backs_off_straight():
+    # A trunk beside the front wheel, just outside the bumper lane (0.32 m from the centre):
+    # the controller commands full speed, but the body does not advance.
+    pose = (1.5, 3.05, 0.0)
+    trunk = np.array([[1.6, 3.05 + 0.30]])
+    policy = ExplorationPolicy(PlannerConfig(utility="paper", stall_guard=True))
+    policy.plan(east_unknown_belief(), pose, energy_left=100.0)
+    v, _ = policy.control(pose, trunk, dt=0.1)
+    assert v >= 0.5
+    # Moving freely (0.09 m in a tick at ~1 m/s): no stall.
+    moved = (pose[0] + 0.09, pose[1], 0.0)
+    assert policy.control(moved, trunk + [0.09, 0.0], dt=0.1)[0] >= 0.5
+    # Held: 2 cm per tick, two ticks in a row -> straight back for 0.5 s.
+    held = (moved[0] + 0.02, pose[1], 0.0)
+    assert policy.control(held, trunk + [0.09, 0.0], dt=0.1)[0] > 0.0  # one tick is not enough
+    held2 = (held[0] + 0.02, pose[1], 0.0)
+    v, w = policy.control(held2, trunk + [0.09, 0.0], dt=0.1)
+    assert v < 0.0 and w == 0.0 and policy.stall_backoffs == 1
+    backs = [policy.control(held2, trunk + [0.09, 0.0], dt=0.1) for _ in range(4)]
+    assert all(cmd == (v, 0.0) for cmd in backs)
+    # The same slow ticks with no point near the body (a steep climb, a soft spot): no guard.
+    open_ground = ExplorationPolicy(PlannerConfig(utility="paper", stall_guard=True))
+    open_ground.plan(east_unknown_belief(), pose, energy_left=100.0)
+    for k in range(4):
+        assert open_ground.control((pose[0] + 0.02 * k, pose[1], 0.0), np.zeros((0, 2)))[0] > 0.0
+    assert open_ground.stall_backoffs == 0
+    # Off (the default), the held body drives on.
+    plain = ExplorationPolicy(PlannerConfig(utility="paper"))
+    plain.plan(east_unknown_belief(), pose, energy_left=100.0)
+    for k in range(4):
+        assert plain.control((pose[0] + 0.02 * k, pose[1], 0.0), trunk, dt=0.1)[0] > 0.0
+
+
 def _bent_path_policy(observed_cols: slice, obstacle_at: tuple[int, int] | None = None):
     """A policy holding a path that runs 1 m east from (1.0, 1.0) and then north: a corner
     the controller cuts when it aims far enough ahead. Observed are the columns given."""
