@@ -133,7 +133,7 @@ class PlannerConfig:
     speed against a trunk at its wheel until it rolled over. Off by default (docs/results.md:
     measured against the sweep limit, not yet in Table II)."""
 
-    stall_guard: bool = False
+    stall_guard: bool = True
     """Local control: back off straight for 0.5 s (ended early by a point just behind the
     body) when, for two ticks in a row, the robot commanded at least 0.5 m/s forward and the
     body advanced less than 40 % of it, with a scan point within `robot_radius` + 0.1 m.
@@ -141,7 +141,8 @@ class PlannerConfig:
     at full command a wheel climbs it (session 21: each of the roll-overs traced in Table II's
     garden world, after 2-10 such ticks at 0.2-0.3 m/s). Needs a pose that follows the body
     (ground truth, GPS or visual odometry: the trial and the bridge pass one), not wheel
-    odometry, which would report the commanded speed."""
+    odometry, which would report the commanded speed. On by default since session 21 (Table
+    II: 0 robots rolled over against 2; False is the behaviour before)."""
 
     predicted_obstacles: PredictedObstacles = "block"
     """What an obstacle the predictor placed in unobserved space does. ``"block"``
@@ -262,15 +263,16 @@ class PlannerConfig:
     lookahead: float = 0.5
     """Distance in metres from the robot of the band point the controller steers to; > 0."""
 
-    lookahead_observed: float | None = None
+    lookahead_observed: float | None = 1.0
     """Distance in metres the controller steers to instead of `lookahead` when the straight
     line from the robot to that band point crosses only cells the robot has observed and that
     lie farther than `robot_radius` from every observed obstacle (the latest plan's map), and
     passes every point of the latest scan by more than `robot_radius`; elsewhere `lookahead`
-    holds. The rule reads observations only, so it is the same for
-    every predictor; None (default) keeps `lookahead` everywhere. >= `lookahead` and <= 10.
-    Session 20: 1.0 meets the oracle's efficiency target in the sparse world but rolls more
-    robots over in the garden worlds, so it is off by default (docs/results.md)."""
+    holds. The rule reads observations only, so it is the same for every predictor; None
+    keeps `lookahead` everywhere (the behaviour before session 21). >= `lookahead` and <= 10.
+    1.0 by default since session 21, together with `stall_guard`: alone (session 20) it met
+    the oracle's efficiency target in the sparse world but rolled more robots over in the
+    garden worlds (docs/results.md)."""
 
     replan_improvement: float = 0.3
     """A new goal replaces the held one only if its utility beats the held goal's by this

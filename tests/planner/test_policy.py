@@ -229,8 +229,9 @@ def test_a_body_held_against_a_point_while_the_wheels_drive_backs_off_straight()
     for k in range(4):
         assert open_ground.control((pose[0] + 0.02 * k, pose[1], 0.0), np.zeros((0, 2)))[0] > 0.0
     assert open_ground.stall_backoffs == 0
-    # Off (the default), the held body drives on.
-    plain = ExplorationPolicy(PlannerConfig(utility="paper"))
+    # On by default since session 21; off (the behaviour before), the held body drives on.
+    assert PlannerConfig().stall_guard
+    plain = ExplorationPolicy(PlannerConfig(utility="paper", stall_guard=False))
     plain.plan(east_unknown_belief(), pose, energy_left=100.0)
     for k in range(4):
         assert plain.control((pose[0] + 0.02 * k, pose[1], 0.0), trunk, dt=0.1)[0] > 0.0
@@ -279,7 +280,7 @@ def test_lookahead_observed_aims_further_only_over_clear_observed_cells():
 
 
 def test_lookahead_observed_none_steers_at_lookahead_only():
-    assert ExplorationPolicy().config.lookahead_observed is None  # off by default
+    assert ExplorationPolicy().config.lookahead_observed == 1.0  # the default since session 21
     policy = _bent_path_policy(slice(0, 60))
     cfg = PlannerConfig(lookahead=0.3, lookahead_observed=None, band_iterations=0)
     off = ExplorationPolicy(cfg)
