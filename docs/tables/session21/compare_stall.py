@@ -7,7 +7,8 @@ against the defaults and against lookahead_observed alone, trial by trial, on se
 Rows: seeds 0-3 defaults = docs/tables/session15/efficiency_sparse.csv, lookahead alone =
 docs/tables/session20/efficiency_sparse.csv, both = efficiency_sparse.csv here; seeds 4-7
 defaults and lookahead alone = docs/tables/session20/lookahead_observed_check.csv (its 0.5
-and 1.0 rows), both = stall_check.csv here.
+and 1 rows; those 1 rows ran session 20's first rule, without the scan check), both =
+stall_check.csv here.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ def main() -> None:
         "4-7": (load(check, "0.5"), load(check, "1"), load(HERE / "stall_check.csv")),
     }
     sets["all"] = tuple({**a, **b} for a, b in zip(sets["0-3"], sets["4-7"], strict=True))
-    print("| method | size | seeds | n | defaults | lookahead 1.0 | both | both − defaults (p) "
+    print("| method | size | seeds | n | defaults | lookahead alone | both | both − defaults (p) "
           "| rolled over (d / l / b) | gave up (d / l / b) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for m in ("oracle", "npe"):
