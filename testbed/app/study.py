@@ -473,7 +473,10 @@ def collect(spec: TrialSpec) -> dict[str, Any] | None:
     return None
 
 
-_OBSERVERS = ("record",)  # a field that changes what is logged, not what happens
+_OBSERVERS = ("record", "study")
+"""Fields that change what is logged or where, not what happens: `record`, and `study`, the
+name of the folder a trial was written under (a finished trial copied in from another study
+of the same settings counts as finished)."""
 
 
 def _changed_fields(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "") -> list:

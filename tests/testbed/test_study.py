@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import subprocess
 import sys
 import time
@@ -187,6 +188,15 @@ def test_study_runs_resumes_and_writes_the_report(tmp_path):
         assert (folder / png).stat().st_size > 5000
     assert not list(folder.rglob("*.tmp")) and not (folder / ".running").exists()
     assert (folder / "study.toml").read_text() == path.read_text()
+
+    # Finished trials copied in from a study of another name but the same settings count as
+    # finished: the study name places a trial's folder and changes nothing in it.
+    other = path.with_name("renamed.toml")
+    other.write_text(path.read_text().replace('name = "tiny"', 'name = "renamed"'))
+    shutil.copytree(folder, out / "renamed")  # each config.json still says study "tiny"
+    copied = run_study(load_study(other), out)
+    assert (copied.ran, copied.skipped) == (0, 15)
+    assert len(read_csv(out / "renamed" / "results.csv")) == 15
 
     # Finished trials that ran with other settings are never mixed into the table.
     path.write_text(path.read_text().replace("max_time = 5.0", "max_time = 4.0"))
