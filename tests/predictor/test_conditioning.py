@@ -252,8 +252,9 @@ def test_shipped_mpn_itself_follows_the_trajectory(shipped, scene):
 @pytest.mark.xfail(
     strict=True,
     reason="the shipped T-AEM barely uses its trajectory embedding: the row vs the column "
-    "moves its map by at most 3.6e-3 (measured 3.6e-4-3.6e-3 over 18 trajectory pairs on "
-    "3 maps), below CHANGE = 0.01",
+    "moves its map by 6.1e-3 here, below CHANGE = 0.01 (session 22's hour-trained weights: "
+    "2.8e-3-1.2e-2 over 18 row/column pairs on 3 maps, 5 of them >= CHANGE; session 1's "
+    "4-minute weights: 3.6e-4-3.6e-3)",
 )
 def test_shipped_taem_map_follows_the_trajectory(shipped, scene):
     # Asserts: the shipped T-AEM's map differs between the row and the column by >= CHANGE.
