@@ -473,7 +473,7 @@ def collect(spec: TrialSpec) -> dict[str, Any] | None:
     return None
 
 
-_OBSERVERS = ("record", "study")
+_NOT_OUTCOMES = ("record", "study")
 """Fields that change what is logged or where, not what happens: `record`, and `study`, the
 name of the folder a trial was written under (a finished trial copied in from another study
 of the same settings counts as finished)."""
@@ -510,7 +510,7 @@ def _recover(spec: TrialSpec) -> dict[str, Any] | None:
         return summary
     # Recording only observes (same seed, same trial), so a trial recorded by hand with
     # `fourcnet run --record true --overwrite` (for the map-sequence figure) still counts.
-    changed = [f for f in _changed_fields(old, spec.config) if f not in _OBSERVERS]
+    changed = [f for f in _changed_fields(old, spec.config) if f not in _NOT_OUTCOMES]
     if changed:
         raise _Stale(spec.folder, changed)
     return summary

@@ -8,8 +8,8 @@ grid column, and prints per variant (world, size, budget and any extra grid colu
 
 - n: paired trials; oracle and npe efficiency (team coverage / sweep limit, %);
 - gap: mean oracle - npe team coverage (points);
-- need: the efficiency difference (points) that a 10-point gap needs at that sweep limit
-  (1000 / limit), against the measured one (oracle eff - npe eff).
+- eff_diff_for_10: the efficiency difference (points) that a 10-point gap needs at that
+  sweep limit (1000 / limit), against the measured one (eff_diff = oracle eff - npe eff).
 
 Writes the rows to docs/tables/session22/gap_bound.csv.
 """
@@ -33,11 +33,6 @@ def rows_of(path: Path) -> list[dict[str, str]]:
         return [r for r in csv.DictReader(f) if r.get("status", "ok") in ("ok", "done")]
 
 
-def eff(r: dict[str, str]) -> float:
-    """Return a trial row's efficiency: team coverage over the sweep limit, in %."""
-    return 100 * float(r["team_coverage"]) / float(r["sweep_limit"])
-
-
 def main(paths: list[Path]) -> list[dict[str, object]]:
     out = []
     for path in paths:
@@ -57,8 +52,8 @@ def main(paths: list[Path]) -> list[dict[str, object]]:
             cells[tuple(r[k] for k in variant_keys)].append((r, npe))
         for variant, pairs in sorted(cells.items()):
             lim = st.mean(float(o["sweep_limit"]) for o, _ in pairs)
-            eo = st.mean(eff(o) for o, _ in pairs)
-            en = st.mean(eff(n) for _, n in pairs)
+            eo = st.mean(float(o["efficiency"]) for o, _ in pairs)  # coverage / limit, %
+            en = st.mean(float(n["efficiency"]) for _, n in pairs)
             gap = st.mean(float(o["team_coverage"]) - float(n["team_coverage"]) for o, n in pairs)
             out.append({
                 "file": str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path),
@@ -83,9 +78,10 @@ if __name__ == "__main__":
             seen.add(key)
             res.append(r)
     cols = list(res[0]) if res else []
-    w = csv.DictWriter(open(Path(__file__).with_name("gap_bound.csv"), "w", newline=""), cols)
-    w.writeheader()
-    w.writerows(res)
+    with open(Path(__file__).with_name("gap_bound.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, cols)
+        w.writeheader()
+        w.writerows(res)
     print("| file | variant | n | limit | oracle eff | npe eff | diff | gap | diff for 10 |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in res:
