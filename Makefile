@@ -49,5 +49,5 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet train map --finetune --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote
 	$(VENV)/bin/fourcnet train map --finetune --finetune-from map_net_ft --edge-weight 0.1 --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote
 	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12 --promote
-	$(VENV)/bin/fourcnet train aem --minutes 60 --promote
-	$(VENV)/bin/fourcnet train taem --minutes 60 --promote
+	$(VENV)/bin/fourcnet train aem --minutes 60 --steps 1000000 --promote
+	$(VENV)/bin/fourcnet train taem --minutes 60 --steps 1000000 --promote
