@@ -66,6 +66,10 @@ class TrainArgs:
     """Seed of initialisation, batches, noise and the calibration predictor."""
     minutes: float = 0.0
     """Wall-clock limit in minutes (0 = none); the run stops with a checkpoint."""
+    val_every: int = 500
+    """Steps between held-out evaluations, logged as val_* in loss.csv and drawn in loss.png
+    (0 = never): CMTP's retrieval; for the others their loss on the first 128 validation
+    samples (the MPN: its one-step map's masked MSE, beside its prior's)."""
     device: DeviceName = "auto"
     """auto (CUDA if torch sees a GPU, else CPU), cpu or cuda; under torchrun each process
     takes the GPU of its local rank."""
@@ -327,6 +331,7 @@ def _train(args: TrainArgs) -> int:
         precision=args.precision,
         device=args.device,
         max_minutes=args.minutes,
+        val_every=args.val_every,
     )
     stem = spec.stem(args)
     name = f"{stem}_{preset.name}"
@@ -470,7 +475,8 @@ def _run(
             "steps": tr.step,
             "wall_time_s": tr.elapsed(),
             "params": n_params(out.net),
-            "final_loss": tr.history[-1]["loss"] if tr.history else None,
+            # the last training row (validation rows carry val_* only)
+            "final_loss": next((r["loss"] for r in reversed(tr.history) if "loss" in r), None),
             "held_out": out.held_out,
         }
     )

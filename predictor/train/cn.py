@@ -17,7 +17,7 @@ from scipy import ndimage, stats
 from predictor.models import CNConfig
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
-from predictor.train.loop import TrainConfig, Trainer
+from predictor.train.loop import TrainConfig, Trainer, held_out_batches, held_out_mean
 
 TOLERANCE = 0.05
 OBSTACLE = 0.8
@@ -41,10 +41,13 @@ def train_cn(
     resume: bool = False,
     progress: bool = True,
     cn: CNConfig | None = None,
+    val: ArrayData | None = None,
 ):
     """Train the CN on samples carrying ``predicted`` maps; return ``(net, trainer)``.
 
-    ``cn`` overrides the preset's CN architecture (Table IV ablations: depth 2, 4, 6)."""
+    ``cn`` overrides the preset's CN architecture (Table IV ablations: depth 2, 4, 6). With
+    ``val`` (held-out D_PM samples), Eq. 14's loss on its fixed batches is logged every
+    ``val_every`` steps as ``val_loss``."""
     if pm_data.predicted is None:
         raise ValueError("CN training needs D_PM (samples with predicted maps)")
     torch.manual_seed(cfg.seed)
@@ -54,15 +57,22 @@ def train_cn(
         tr.resume()
     pool, fwd = tr.shard(np.arange(len(pm_data))), tr.wrapped["net"]
 
-    def step() -> float:
-        b = tr.to_device(pm_data.sample(tr.draw(pool, cfg.batch), tr.rng))
+    def loss_of(net, b) -> torch.Tensor:
         target = correctness(b["predicted"], b["truth"], threshold)
         with tr.autocast():
-            conf = fwd(torch.cat([b["predicted"], b["traj"], b["mask"]], 1)).float()
-            loss = ((conf - target) ** 2).mean()
-        return tr.optimise(loss)
+            conf = net(torch.cat([b["predicted"], b["traj"], b["mask"]], 1)).float()
+            return ((conf - target) ** 2).mean()
 
-    tr.run(step, progress=progress)
+    def step() -> float:
+        b = tr.to_device(pm_data.sample(tr.draw(pool, cfg.batch), tr.rng))
+        return tr.optimise(loss_of(fwd, b))
+
+    held = held_out_batches(val, cfg.batch, cfg.seed, tr.device, tr.dist.main)
+
+    def validate() -> dict[str, float]:
+        return held_out_mean([net], held, lambda b: {"loss": loss_of(net, b)})
+
+    tr.run(step, validate if held else None, progress=progress)
     net.eval()
     return net, tr
 

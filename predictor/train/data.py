@@ -43,11 +43,12 @@ class ArrayData:
         return len(self.truth)
 
     def sample(
-        self, idx: np.ndarray, rng: np.random.Generator, csp: int | None = None
+        self, idx: np.ndarray, rng: np.random.Generator, csp: int | np.ndarray | None = None
     ) -> dict[str, torch.Tensor]:
         """Return a batch of float tensors ``[B, 1, S, S]``: truth, observed, mask, traj (+pred).
 
-        ``csp``: which trajectory image; None draws one per sample (training sees all CSPs).
+        ``csp``: which trajectory image, one for all or one per sample; None draws one per
+        sample from ``rng`` (training sees all CSPs).
         Images are in [0, 1]; the observed image is 0 where unobserved.
         """
         truth = torch.from_numpy(self.truth[idx].astype(np.float32) / 255.0)[:, None]
@@ -55,7 +56,7 @@ class ArrayData:
         k = (
             rng.integers(0, self.trajectories.shape[1], len(idx))
             if csp is None
-            else np.full(len(idx), csp)
+            else np.broadcast_to(np.asarray(csp, dtype=np.int64), (len(idx),))
         )
         traj = torch.from_numpy(self.trajectories[idx, k].astype(np.float32))[:, None]
         out = {"truth": truth, "mask": mask, "observed": truth * mask, "traj": traj}

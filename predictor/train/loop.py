@@ -252,11 +252,62 @@ class TrainConfig:
         check_range(n, "lr", self.lr, 0.0, 1.0, lo_open=True)
         check_range(n, "log_every", self.log_every, 1, 10**6)
         check_range(n, "ckpt_every", self.ckpt_every, 1, 10**8)
+        check_range(n, "val_every", self.val_every, 0, 10**8)
         check_range(n, "max_minutes", self.max_minutes, 0.0, 1e5)
         if self.precision not in ("auto", "fp32", "bf16"):
             raise ConfigError(f"{n}.precision = {self.precision!r}; choose auto, fp32 or bf16")
         if self.device not in ("auto", "cpu", "cuda"):
             raise ConfigError(f"{n}.device = {self.device!r}; choose auto, cpu or cuda")
+
+
+VAL_SAMPLES = 128
+"""Held-out samples behind the validation curve (``val_*`` in loss.csv) of the networks that
+have no validation of their own: the first of the run's validation maps, the same at every
+validation."""
+
+
+def held_out_batches(
+    val: Any, batch: int, seed: int, device: torch.device, main: bool = True
+) -> list[dict[str, torch.Tensor]]:
+    """Return the fixed validation batches of ``val`` (an ``ArrayData`` or None): its first
+    `VAL_SAMPLES` samples in chunks of ``batch``, each sample's CSP drawn once from ``seed``
+    (a generator of its own: training's draws are untouched), on ``device``. None on a rank
+    other than the ``main`` one (rank 0 alone validates)."""
+    if val is None or len(val) == 0 or not main:
+        return []
+    n = min(VAL_SAMPLES, len(val))
+    csp = np.random.default_rng(seed).integers(0, val.trajectories.shape[1], n)
+    rng = np.random.default_rng(seed)  # unused: every CSP is given
+    return [
+        to_device(val.sample(np.arange(i, min(i + batch, n)), rng, csp[i : i + batch]), device)
+        for i in range(0, n, batch)
+    ]
+
+
+@torch.no_grad()
+def held_out_mean(
+    modules: list[torch.nn.Module],
+    batches: list[dict[str, torch.Tensor]],
+    fn: Callable[[dict[str, torch.Tensor]], dict[str, Any]],
+) -> dict[str, float]:
+    """Return the sample-weighted mean over ``batches`` of ``fn(batch)`` (named scalars),
+    with ``modules`` in eval mode and no gradients; each module goes back to its own mode,
+    so validating changes neither the weights nor the BatchNorm statistics."""
+    was = [m.training for m in modules]
+    for m in modules:
+        m.eval()
+    total: dict[str, float] = {}
+    n = 0
+    try:
+        for b in batches:
+            k = len(b["truth"])
+            for key, v in fn(b).items():
+                total[key] = total.get(key, 0.0) + float(v) * k
+            n += k
+    finally:
+        for m, w in zip(modules, was, strict=True):
+            m.train(w)
+    return {key: v / max(n, 1) for key, v in total.items()}
 
 
 class Trainer:

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from predictor.consistency import ct_loss, ema_update, mu_schedule, n_schedule
-from predictor.forward import mpn_cond, reg_forward, to_signed
+from predictor.consistency import ct_loss, ema_update, mu_schedule, n_schedule, sample, sample_steps
+from predictor.forward import from_signed, mpn_cond, reg_forward, to_signed
 from predictor.losses import make_loss
 from predictor.models import MPNConfig
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
-from predictor.train.loop import TrainConfig, Trainer
+from predictor.train.loop import TrainConfig, Trainer, held_out_batches, held_out_mean
 
 
 def train_mpn(
@@ -34,8 +34,15 @@ def train_mpn(
     reg_net=None,
     resume: bool = False,
     progress: bool = True,
+    val: ArrayData | None = None,
 ):
-    """Train the MPN; return ``(online denoiser, ema target, trainer)``."""
+    """Train the MPN; return ``(online denoiser, ema target, trainer)``.
+
+    With ``val``, every ``val_every`` steps the EMA target (the network that is saved) maps
+    its fixed held-out batches in one step from fixed noise, and the masked MSE of that map
+    on the unobserved cells ([0, 1] units) is logged as ``val_mse``; with a prior, the
+    prior's own masked MSE on the same cells is logged beside it as ``val_prior_mse``, so
+    the curve shows what the MPN adds over its prior."""
     torch.manual_seed(cfg.seed)
     if mcfg.prior and reg_net is None:
         raise ValueError("an MPN with prior=True needs the trained unet-reg (reg_net)")
@@ -79,7 +86,33 @@ def train_mpn(
         ema_update(target, online, mu_schedule(round(1000 * frac), 1000))
         return out
 
-    tr.run(step, progress=progress)
+    held = held_out_batches(val, cfg.batch, cfg.seed, tr.device, tr.dist.main)
+    for b in held:  # the frozen encoder's tokens and prior, computed once
+        with torch.no_grad():
+            b["tokens"] = traj_enc(b["traj"])[1]
+            if mcfg.prior:
+                b["prior"] = reg_forward(reg_net, traj_enc, b, b["tokens"])
+
+    def validate() -> dict[str, float]:
+        gen = torch.Generator().manual_seed(cfg.seed)  # the same noise at every validation
+
+        def one(b) -> dict[str, torch.Tensor]:
+            region = 1 - b["mask"]
+            with tr.autocast():
+                est = sample(
+                    target, mpn_cond(b, b.get("prior")), b["tokens"], to_signed(b["observed"]),
+                    b["mask"], sample_steps(1), gen,
+                )
+            err = (from_signed(est.float()) - b["truth"]) ** 2
+            out = {"mse": (err * region).sum() / region.sum().clamp_min(1.0)}
+            if "prior" in b:
+                perr = (b["prior"] - b["truth"]) ** 2
+                out["prior_mse"] = (perr * region).sum() / region.sum().clamp_min(1.0)
+            return out
+
+        return held_out_mean([target], held, one)
+
+    tr.run(step, validate if held else None, progress=progress)
     online.eval()
     target.eval()
     return online, target, tr

@@ -16,7 +16,7 @@ from predictor.losses import sobel_edges
 from predictor.metrics import NEAR_RADIUS_M
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
-from predictor.train.loop import TrainConfig, Trainer
+from predictor.train.loop import TrainConfig, Trainer, held_out_batches, held_out_mean
 
 
 def masked_mse(pred: torch.Tensor, truth: torch.Tensor, region: torch.Tensor) -> torch.Tensor:
@@ -57,11 +57,14 @@ def _train_unet(
     progress: bool = True,
     stem: str = "unet_reg",
     warm_start=None,
+    val: ArrayData | None = None,
 ):
     """Train a full-map U-Net built by weights ``stem``'s config (unet-reg's shape, or the
     map network's) on ``loss_fn(net, batch, autocast) -> (loss, logged parts | None)``;
     return ``(net, trainer)``. With ``init``, the network starts from its weights:
-    ``warm_start(net, init)``, by default a plain copy of the state dict."""
+    ``warm_start(net, init)``, by default a plain copy of the state dict. With ``val``, the
+    same loss on its fixed held-out batches is logged every ``val_every`` steps
+    (``val_loss`` and the parts in loss.csv and loss.png)."""
     torch.manual_seed(cfg.seed)
     net = preset.weights_config(stem).build(traj_enc.token_dim)
     if init is not None:
@@ -80,7 +83,16 @@ def _train_unet(
         loss, parts = loss_fn(fwd, b, tr.autocast)
         return tr.optimise(loss, parts)
 
-    tr.run(step, progress=progress)
+    held = held_out_batches(val, cfg.batch, cfg.seed, tr.device, tr.dist.main)
+
+    def validate() -> dict[str, float]:
+        def one(b):
+            loss, parts = loss_fn(net, b, tr.autocast)
+            return {"loss": loss, **(parts or {})}
+
+        return held_out_mean([net], held, one)
+
+    tr.run(step, validate if held else None, progress=progress)
     net.eval()
     return net, tr
 
@@ -93,8 +105,9 @@ def train_reg(
     run_dir: Path,
     resume: bool = False,
     progress: bool = True,
+    val: ArrayData | None = None,
 ):
-    """Train unet-reg; return ``(net, trainer)``."""
+    """Train unet-reg; return ``(net, trainer)`` (``val``: see `_train_unet`)."""
 
     def loss(net, b, autocast) -> torch.Tensor:
         with autocast():
@@ -102,7 +115,8 @@ def train_reg(
             return masked_mse(pred.float(), b["truth"], 1 - b["mask"]), None
 
     return _train_unet(
-        "unet-reg", loss, train_data, preset, traj_enc, cfg, run_dir, None, resume, progress
+        "unet-reg", loss, train_data, preset, traj_enc, cfg, run_dir, None, resume, progress,
+        val=val,
     )
 
 
@@ -134,8 +148,11 @@ def train_aem(
     trajectory: bool,
     resume: bool = False,
     progress: bool = True,
+    val: ArrayData | None = None,
 ):
-    """Train AEM (or T-AEM with ``trajectory``); return ``(net, trainer)``."""
+    """Train AEM (or T-AEM with ``trajectory``); return ``(net, trainer)``. With ``val``,
+    the masked MSE on fixed windows of its held-out samples (one window each, drawn once)
+    is logged every ``val_every`` steps as ``val_loss``."""
     torch.manual_seed(cfg.seed)
     acfg = preset.weights_config("taem" if trajectory else "aem")
     net = acfg.build(preset.encoder.embed_dim)  # the embedding is used with trajectory only
@@ -145,20 +162,33 @@ def train_aem(
     traj_enc.eval().to(tr.device)
     pool, fwd = tr.shard(np.arange(len(train_data))), tr.wrapped["net"]
 
-    def step() -> float:
-        b = train_data.sample(tr.draw(pool, cfg.batch), tr.rng)
+    def windows(b, rng) -> dict[str, torch.Tensor]:
         emb = None
         if trajectory:
             with torch.no_grad():
                 emb, _ = traj_enc(tr.to_device({"traj": b["traj"]})["traj"])
-        w = tr.to_device(random_windows(b, acfg.window, tr.rng))  # crops on the CPU
+        w = tr.to_device(random_windows(b, acfg.window, rng))  # crops on the CPU
+        return {**w, "emb": emb} if emb is not None else w
+
+    def window_loss(net, w) -> torch.Tensor:
         target = 1 - w["mask"]
         with tr.autocast():
-            pred = fwd(torch.cat([w["observed"], target], 1), emb).float()
-            loss = masked_mse(pred, w["truth"], target)
-        return tr.optimise(loss)
+            pred = net(torch.cat([w["observed"], target], 1), w.get("emb")).float()
+            return masked_mse(pred, w["truth"], target)
 
-    tr.run(step, progress=progress)
+    def step() -> float:
+        b = train_data.sample(tr.draw(pool, cfg.batch), tr.rng)
+        return tr.optimise(window_loss(fwd, windows(b, tr.rng)))
+
+    # Held-out windows: CPU batches, cropped once with a generator of their own.
+    wrng = np.random.default_rng(cfg.seed)
+    cpu = torch.device("cpu")
+    held = [windows(b, wrng) for b in held_out_batches(val, cfg.batch, cfg.seed, cpu, tr.dist.main)]
+
+    def validate() -> dict[str, float]:
+        return held_out_mean([net], held, lambda w: {"loss": window_loss(net, w)})
+
+    tr.run(step, validate if held else None, progress=progress)
     net.eval()
     return net, tr
 
@@ -182,9 +212,10 @@ def train_obstacle_head(
     init=None,
     resume: bool = False,
     progress: bool = True,
+    val: ArrayData | None = None,
 ):
     """Train the obstacle head (unet-reg's U-Net, warm-started from ``init``) with BCE + Dice
-    on the unobserved cells; return ``(net, trainer)``.
+    on the unobserved cells; return ``(net, trainer)`` (``val``: see `_train_unet`).
 
     Regression trained with MSE hedges at obstacles (its map is a conditional mean); a head
     trained for overlap decides them, which is what OIOU and the planner's obstacle test see.
@@ -197,7 +228,8 @@ def train_obstacle_head(
         return bce_dice(logits.float(), target, 1 - b["mask"]), None
 
     return _train_unet(
-        "obstacle-head", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress
+        "obstacle-head", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress,
+        val=val,
     )
 
 
@@ -236,6 +268,7 @@ def train_map_net(
     stem: str = "map_net",
     edge_weight: float = 0.0,
     near_weight: float = 0.0,
+    val: ArrayData | None = None,
 ):
     """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``;
     ``stem`` map_net_traj: 4cnet-traj's, warm-started from map_net ``init``)
@@ -270,6 +303,7 @@ def train_map_net(
         stem=stem,
         # map_net_ft starts as a plain copy of map_net (warm_start None).
         warm_start={"map_net": map_net_init, "map_net_traj": map_net_traj_init}.get(stem),
+        val=val,
     )
 
 

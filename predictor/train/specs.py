@@ -147,7 +147,9 @@ def _map_stem(args: TrainArgs) -> str:
 def _fit_reg(job: Job) -> Trained:
     from predictor.train.regression import train_reg
 
-    net, tr = train_reg(job.data, job.preset, job.traj, job.cfg, job.run_dir, job.args.resume)
+    net, tr = train_reg(
+        job.data, job.preset, job.traj, job.cfg, job.run_dir, job.args.resume, val=job.val
+    )
     return Trained(net, tr, job.preset.weights_config("unet_reg"))
 
 
@@ -157,7 +159,8 @@ def _fit_aem(trajectory: bool) -> Callable[[Job], Trained]:
 
         a = job.args
         net, tr = train_aem(
-            job.data, job.preset, job.traj, job.cfg, job.run_dir, trajectory, a.resume
+            job.data, job.preset, job.traj, job.cfg, job.run_dir, trajectory, a.resume,
+            val=job.val,
         )
         return Trained(net, tr, job.preset.weights_config("taem" if trajectory else "aem"))
 
@@ -169,7 +172,9 @@ def _fit_obstacle(job: Job) -> Trained:
 
     init, _ = job.load("unet_reg")
     p, a = job.preset, job.args
-    net, tr = train_obstacle_head(job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume)
+    net, tr = train_obstacle_head(
+        job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume, val=job.val
+    )
     meta = {"init": "unet_reg", "loss": "bce+dice"}
     return Trained(net, tr, p.weights_config("obstacle_head"), meta)
 
@@ -189,7 +194,7 @@ def _fit_map(job: Job) -> Trained:
         init, _ = job.load(start)
     net, tr = train_map_net(
         job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume, stem=stem,
-        edge_weight=a.edge_weight, near_weight=a.near_weight,
+        edge_weight=a.edge_weight, near_weight=a.near_weight, val=job.val,
     )
     meta = {"init": start, "loss": f"mse + {MAP_NET_OBSTACLE_WEIGHT} (bce+dice)"}
     if a.edge_weight:
@@ -230,7 +235,8 @@ def _fit_mpn(job: Job) -> Trained:
     reg = job.load("unet_reg")[0] if mcfg.prior else None
     loss = a.loss or ("mse" if a.variant == "4cnet" else "lpips-sobel")
     _, net, tr = train_mpn(
-        job.data, job.preset, mcfg, job.traj, job.cfg, job.run_dir, loss, reg, a.resume
+        job.data, job.preset, mcfg, job.traj, job.cfg, job.run_dir, loss, reg, a.resume,
+        val=job.val,
     )
     # Sampling defaults the predictor reads from the sidecar: the shipped variant averages 4
     # one-step samples (the mean estimates the conditional mean, the spread is kept as a
@@ -257,7 +263,9 @@ def _fit_cn(job: Job) -> Trained:
     ccfg = job.preset.weights_config("cn")
     if a.cn_depth:
         ccfg = dataclasses.replace(ccfg, depth=a.cn_depth)
-    net, tr = train_cn(job.data, job.preset, job.cfg, job.run_dir, thr, resume=a.resume, cn=ccfg)
+    net, tr = train_cn(
+        job.data, job.preset, job.cfg, job.run_dir, thr, resume=a.resume, cn=ccfg, val=job.val
+    )
     held_out = cn_metrics(net, job.val, thr) if tr.dist.main else {}  # rank 0 saves
     return Trained(net, tr, ccfg, {"mpn_threshold": thr}, held_out)
 

@@ -316,3 +316,48 @@ def test_array_data_concat_mixes_in_loop_samples_with_d_mt():
         ArrayData.concat(dmt, ArrayData(
             truth=np.zeros((1, 4, 4), np.uint8), observed=np.zeros((1, 4, 4), bool),
             trajectories=np.zeros((1, 1, 4, 4), bool), n_robots=np.ones(1)))
+
+
+def test_held_out_curves_are_logged_and_leave_training_unchanged(data, tmp_path, capsys):
+    w = tmp_path / "weights"
+    common = ["--data", str(data), "--weights-dir", str(w), "--batch", "4", "--no-bf16"]
+    common.append("--promote")
+    assert main(["train", "cmtp", "--steps", "1", "--run-dir", str(tmp_path / "c"), *common]) == 0
+
+    def rows(run: str) -> list[dict[str, str]]:
+        return list(csv.DictReader(open(tmp_path / run / "loss.csv")))
+
+    # unet-reg with a validation every 2 steps, and without: the same training losses, and
+    # the held-out loss at steps 2 and 4 (what `--val-every` draws into loss.png).
+    for run, every in (("v", "2"), ("nv", "0")):
+        args = ["train", "reg", "--steps", "4", "--val-every", every, "--run-dir"]
+        assert main([*args, str(tmp_path / run), *common]) == 0
+    with_val, without = rows("v"), rows("nv")
+    train = [(r["step"], r["loss"]) for r in with_val if r.get("loss")]
+    assert train == [(r["step"], r["loss"]) for r in without if r.get("loss")]
+    val = {int(r["step"]): float(r["val_loss"]) for r in with_val if r.get("val_loss")}
+    assert sorted(val) == [2, 4] and all(0 < v < 1 for v in val.values())
+    assert not any(r.get("val_loss") for r in without)
+    # The MPN logs its one-step map's held-out MSE beside its prior's (the same cells, the
+    # same prior at every validation).
+    args = ["train", "mpn", "--steps", "2", "--val-every", "1", "--run-dir", str(tmp_path / "m")]
+    assert main([*args, *common]) == 0
+    val = [r for r in rows("m") if r.get("val_mse")]
+    assert [int(r["step"]) for r in val] == [1, 2]
+    assert all(0 < float(r["val_mse"]) < 1 for r in val)
+    assert val[0]["val_prior_mse"] == val[1]["val_prior_mse"] and float(val[0]["val_prior_mse"]) > 0
+    # AEM: fixed held-out windows.
+    args = ["train", "aem", "--steps", "2", "--val-every", "2", "--run-dir", str(tmp_path / "a")]
+    assert main([*args, *common]) == 0
+    assert [int(r["step"]) for r in rows("a") if r.get("val_loss")] == [2]
+    # The CN: Eq. 14's loss on held-out D_PM samples.
+    pm = tmp_path / "pm"
+    assert main(["data", "predicted", "--predictor", "unet-reg", "--data", str(data), "--out",
+                 str(pm), "--no-progress"]) == 0
+    args = ["train", "cn", "--pm-data", str(pm), "--steps", "2", "--val-every", "2"]
+    assert main([*args, "--run-dir", str(tmp_path / "cn"), *common]) == 0
+    val = [float(r["val_loss"]) for r in rows("cn") if r.get("val_loss")]
+    assert len(val) == 1 and 0 < val[0] < 1
+    capsys.readouterr()
+    assert main(["train", "reg", "--val-every", "-1", *common]) != 0  # refused, named
+    assert "val_every = -1 is out of range" in capsys.readouterr().err
