@@ -36,7 +36,10 @@ clean:
 weights: $(STAMP)
 	$(VENV)/bin/fourcnet data generate --preset small --out data/small
 	$(VENV)/bin/fourcnet train cmtp --minutes 6 --promote
-	$(VENV)/bin/fourcnet train reg --minutes 12 --promote
+	# unet-reg had its hour in session 23. The shipped obstacle head and map networks (below)
+	# started from the 12-minute unet-reg before it (assets/weights/unet_reg_small.* at commit
+	# 2982f5b); a head started from the hour's overfits (docs/training.md, session 23).
+	$(VENV)/bin/fourcnet train reg --minutes 60 --steps 1000000 --promote
 	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 12 --promote
 	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote
 	$(VENV)/bin/fourcnet data from-trials runs/trial_data.toml --out data/trials
@@ -48,6 +51,6 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet data generate --family garden --count 4000 --seed 1 --out data/garden
 	$(VENV)/bin/fourcnet train map --finetune --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote
 	$(VENV)/bin/fourcnet train map --finetune --finetune-from map_net_ft --edge-weight 0.1 --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote
-	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 12 --promote
+	$(VENV)/bin/fourcnet train mpn --variant paper --minutes 120 --steps 1000000 --promote
 	$(VENV)/bin/fourcnet train aem --minutes 60 --steps 1000000 --promote
 	$(VENV)/bin/fourcnet train taem --minutes 60 --steps 1000000 --promote
