@@ -276,8 +276,8 @@ def held_out_batches(
     if val is None or len(val) == 0 or not main:
         return []
     n = min(VAL_SAMPLES, len(val))
-    csp = np.random.default_rng(seed).integers(0, val.trajectories.shape[1], n)
-    rng = np.random.default_rng(seed)  # unused: every CSP is given
+    rng = np.random.default_rng(seed)
+    csp = rng.integers(0, val.trajectories.shape[1], n)  # given, so `sample` draws nothing
     return [
         to_device(val.sample(np.arange(i, min(i + batch, n)), rng, csp[i : i + batch]), device)
         for i in range(0, n, batch)

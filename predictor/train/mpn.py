@@ -21,6 +21,7 @@ from predictor.models import MPNConfig
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer, held_out_batches, held_out_mean
+from predictor.train.regression import masked_mse
 
 
 def train_mpn(
@@ -103,11 +104,9 @@ def train_mpn(
                     target, mpn_cond(b, b.get("prior")), b["tokens"], to_signed(b["observed"]),
                     b["mask"], sample_steps(1), gen,
                 )
-            err = (from_signed(est.float()) - b["truth"]) ** 2
-            out = {"mse": (err * region).sum() / region.sum().clamp_min(1.0)}
+            out = {"mse": masked_mse(from_signed(est.float()), b["truth"], region)}
             if "prior" in b:
-                perr = (b["prior"] - b["truth"]) ** 2
-                out["prior_mse"] = (perr * region).sum() / region.sum().clamp_min(1.0)
+                out["prior_mse"] = masked_mse(b["prior"], b["truth"], region)
             return out
 
         return held_out_mean([target], held, one)
