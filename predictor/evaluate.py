@@ -22,7 +22,9 @@ from predictor import metrics
 from predictor.base import Predictor
 from testbed.core import stats as paired
 
-METRICS = ("mse", "oiou", "fsim", "vts")
+METRICS = ("mse", "oiou", "fsim", "vts", "auroc")
+"""The table's columns; ``auroc`` (`metrics.uncertainty_auroc`, unobserved region only) is
+nan for methods without a confidence."""
 LOWER_IS_BETTER = {"mse"}
 
 
@@ -85,6 +87,14 @@ def run_eval(
                     pred.image, truth, mask, full, pred.threshold,
                     near_radius_cells=near_radius_cells,
                 )
+                vals["auroc_unobserved"] = (
+                    np.full(len(sel), np.nan)
+                    if pred.confidence is None
+                    else metrics.uncertainty_auroc(
+                        pred.image, truth, pred.confidence, ~np.asarray(mask, bool),
+                        pred.threshold,
+                    )
+                )
                 for key, v in vals.items():
                     acc.setdefault(key, []).append(np.asarray(v, dtype=np.float64))
                 if bar is not None:
@@ -143,15 +153,22 @@ def markdown_table(res: EvalResult, sig: dict[str, Any], region: str = "unobserv
     """Return a markdown table of mean +- std per condition and method, one column per metric."""
     methods = sorted({m for m, _ in res.values})
     conds = sorted({c for _, c in res.values}, key=_cond_order)
-    cols = [f"{m}_{region}" for m in METRICS]
+    shown = METRICS if region == "unobserved" else METRICS[:-1]  # AUROC: unobserved only
+    cols = [f"{m}_{region}" for m in shown]
+    auroc_note = (
+        "; AUROC: how well the method's uncertainty ranks its wrong cells first, 0.5 = "
+        "chance, — without a confidence"
+        if "auroc" in shown
+        else ""
+    )
     lines = [
         f"Metrics over the {region} region (MSE on the x255 scale: lower is better; "
-        "OIOU, FSIM, VTS: higher is better).",
+        f"OIOU, FSIM, VTS: higher is better{auroc_note}).",
         "",
         "| condition | method | threshold | s/sample | "
-        + " | ".join(m.upper() for m in METRICS)
+        + " | ".join(m.upper() for m in shown)
         + " |",
-        "|---|---|---|---|" + "---|" * len(METRICS),
+        "|---|---|---|---|" + "---|" * len(shown),
     ]
     for cond in conds:
         for m in methods:

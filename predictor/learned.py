@@ -84,11 +84,62 @@ def load_network(
             f"{WEIGHTS.get(stem, stem)} --preset {p.name}` or restore the file from the "
             "repository"
         )
+    check_trained_with(stem, rec, p, Path(root), given)
     cfg = p.expected_config(stem, rec.get("config"))
     net = build_network(stem, cfg, p, token_dim)
     load_weights(net, path, config_dict(cfg))
     net.eval()
     return net, rec
+
+
+# The weights a network reads while it predicts (not those it only started from): the
+# trajectory encoder whose tokens or embedding it takes, and the 4cnet MPN's unet-reg prior.
+_TOKEN_READERS = frozenset(
+    ("unet_reg", "mpn", "mpn_paper", "obstacle_head", "map_net", "map_net_traj", "map_net_ft")
+)
+
+
+def runtime_inputs(stem: str) -> tuple[str, ...]:
+    """Return the weights stems network ``stem`` reads at prediction time: the trajectory
+    encoder it attends to (`traj_encoder_of`), and for the 4cnet MPN also unet-reg, its prior.
+    AEM and the CN read none (T-AEM reads the pooled encoder's embedding)."""
+    if stem == "taem":
+        return ("traj_encoder",)
+    if stem not in _TOKEN_READERS:
+        return ()
+    return (traj_encoder_of(stem), "unet_reg") if stem == "mpn" else (traj_encoder_of(stem),)
+
+
+def check_trained_with(
+    stem: str, rec: dict[str, Any], preset: Preset, root: Path, given: Given | None = None
+) -> None:
+    """Raise WeightsError when weights ``stem`` were trained with another version of a network
+    they read at prediction time than the one in ``root`` (its sidecar's ``trained_with``
+    holds the sha256 of each input; sidecars without it are not checked).
+
+    A retrained, promoted trajectory encoder changes the tokens every network downstream
+    reads; without this check they would predict from inputs they never saw."""
+    trained_with = rec.get("trained_with") or {}
+    for need in runtime_inputs(stem):
+        want = trained_with.get(need)
+        if want is None:
+            continue
+        if given and need in given:
+            have = given[need][1].get("sha256")
+        else:
+            side = weights_path(need, preset.name, root).with_suffix(".json")
+            if not side.is_file():
+                continue  # loading that network fails with its own message
+            have = read_sidecar(side).get("sha256")
+        if have is not None and have != want:
+            path = weights_path(stem, preset.name, root)
+            raise WeightsError(
+                f"{path} was trained with {need}_{preset.name} sha256 {want[:12]}..., but "
+                f"{root / (need + '_' + preset.name)}.safetensors is {have[:12]}... (it was "
+                f"retrained or replaced since); retrain {stem} on it with `fourcnet train "
+                f"{WEIGHTS.get(stem, stem)} --weights-dir {root}` or restore both files from "
+                "the repository"
+            )
 
 
 def load_traj_encoder(
@@ -378,8 +429,11 @@ class FourCNet(_Learned):
         map_stem: str = "map_net",
         blind_encoder: bool = False,
         obstacle_reach: float | None = None,
+        confidence: str = "cn",
     ) -> None:
         super().__init__(preset, resolution, seed, device)
+        if confidence not in ("cn", "spread"):
+            raise ValueError(f"FourCNet confidence must be 'cn' or 'spread', got {confidence!r}")
         if obstacle_reach is not None and not obstacle_reach >= 0:
             raise ValueError(
                 f"FourCNet obstacle_reach must be >= 0 m or None, got {obstacle_reach}"
@@ -421,10 +475,18 @@ class FourCNet(_Learned):
         self.deterministic = not use_mpn
         self.steps = int(steps or rec.get("steps_default", 1))
         self.samples = int(samples or rec.get("samples_default", 1))
+        # "spread": the confidence is 1 - 2 x the samples' per-cell standard deviation (the
+        # MPN's own uncertainty, in place of the CN's): the MPN with two samples or more.
+        self.spread_confidence = confidence == "spread"
+        if self.spread_confidence and (not use_mpn or self.samples < 2):
+            raise ValueError(
+                f"{name}: confidence='spread' needs the MPN with samples >= 2 (got use_mpn="
+                f"{use_mpn}, samples={self.samples})"
+            )
         self.threshold = float(rec.get("threshold", 0.8))
         self.last_spread = None
         self.cn = None
-        if use_cn:
+        if use_cn and not self.spread_confidence:
             self.cn, _ = load_network("cn", p, root, 0, given)
         # The obstacle head decides obstacle cells (4cnet only; "auto" = when the weights
         # folder has one, as the shipped one does).
@@ -480,7 +542,8 @@ class FourCNet(_Learned):
             )
             maps = from_signed(out).reshape(k, n, *out.shape[1:])
             img = maps.mean(0)
-            self.last_spread = maps.std(0)[:, 0].cpu().numpy() if k > 1 else None
+            spread = maps.std(0) if k > 1 else None
+            self.last_spread = spread[:, 0].cpu().numpy() if spread is not None else None
         else:
             img = prior
         mpn_img = torch.where(b["mask"] > 0.5, b["observed"], img)  # what D_PM holds
@@ -488,6 +551,10 @@ class FourCNet(_Learned):
             p = torch.sigmoid(obstacle_logits(self.head, self.traj, b, tokens))
             img = head_combine(img, p, b["traj"], self.head_threshold, self.threshold)
         img = torch.where(b["mask"] > 0.5, b["observed"], img)
+        if self.spread_confidence:
+            conf = (1.0 - 2.0 * spread).clamp(0.0, 1.0)
+            conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
+            return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
         # The CN judges the map before the head, as it was trained to (D_PM has no head).
         return self._with_confidence(img, mpn_img, b)
 

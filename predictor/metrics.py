@@ -11,6 +11,9 @@ return one value per sample ``[B]``:
 - FSIM (Zhang et al. 2011; ``predictor.fsim``) of the predicted against the true image.
 - VTS, valid trajectory score: the share of trajectory cells (trajectory image > 0.5) that
   the prediction calls traversable (value <= the method's threshold).
+- AUROC of the uncertainty (1 - confidence; methods that give a confidence only): how well
+  it ranks the cells the prediction got wrong (`wrong_cells`: another obstacle class, or
+  terrain off by more than `HEIGHT_TOLERANCE`) above those it got right; 0.5 is chance.
 
 A region is a bool mask of the cells to score; ``None`` scores the whole map. A sample with
 an empty region (or no trajectory cells in it, for VTS) gives nan: there is nothing to
@@ -23,6 +26,7 @@ exploration loop (docs/results.md, session 18).
 from __future__ import annotations
 
 import numpy as np
+from scipy import stats
 
 from predictor import fsim as _fsim
 from testbed.core.maps import OBSTACLE_THRESHOLD
@@ -32,6 +36,9 @@ NEAR_RADIUS_M = 2.0
 """Metres from the observed cells that bound the near region: an oracle whose obstacles
 count only this near what the robot saw keeps all of its coverage gain over NPE
 (`planner.predicted_reach`, session 18)."""
+HEIGHT_TOLERANCE = 0.05
+"""Image units within which a predicted terrain cell counts as right (`wrong_cells`; the
+CN's training target uses the same)."""
 
 
 def near_region(observed_mask: np.ndarray, radius_cells: float) -> np.ndarray:
@@ -162,3 +169,44 @@ def evaluate(
         for (label, _), score in zip(regions, scores, strict=True):
             out[f"fsim_{label}"] = score
     return dict(sorted(out.items()))
+
+
+def wrong_cells(
+    pred: np.ndarray, truth: np.ndarray, threshold: float = OBSTACLE_THRESHOLD
+) -> np.ndarray:
+    """Return True where a predicted cell is wrong: its obstacle class (``pred`` above the
+    method's ``threshold``, ``truth`` above 0.8) differs from the truth's, or it is terrain
+    more than `HEIGHT_TOLERANCE` from the true height."""
+    po, to = pred > threshold, truth > OBSTACLE_THRESHOLD
+    close = np.abs(pred - truth) <= HEIGHT_TOLERANCE
+    return ~((po == to) & (to | close))
+
+
+def auroc(score: np.ndarray, positive: np.ndarray) -> float:
+    """Return the area under the ROC curve of ``score`` ranking ``positive`` cells first
+    (ties count half); nan when either class is empty."""
+    score = np.asarray(score, np.float64).ravel()
+    positive = np.asarray(positive, bool).ravel()
+    n_pos, n_neg = positive.sum(), (~positive).sum()
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    ranks = stats.rankdata(score)
+    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
+
+
+def uncertainty_auroc(
+    pred: np.ndarray,
+    truth: np.ndarray,
+    confidence: np.ndarray,
+    region: np.ndarray | None = None,
+    threshold: float = OBSTACLE_THRESHOLD,
+) -> np.ndarray:
+    """Return per sample the AUROC of ``1 - confidence`` against `wrong_cells` over
+    ``region``: 1 when every wrong cell is less trusted than every right one, 0.5 chance,
+    nan when the region holds only right or only wrong cells."""
+    pred = np.asarray(pred, np.float32)
+    truth = np.broadcast_to(np.asarray(truth, np.float32), pred.shape)
+    conf = np.broadcast_to(np.asarray(confidence, np.float32), pred.shape)
+    reg = _region(pred.shape, region)
+    wrong = wrong_cells(pred, truth, threshold)
+    return np.array([auroc(1.0 - conf[i][reg[i]], wrong[i][reg[i]]) for i in range(len(pred))])

@@ -111,6 +111,9 @@ _FACTORIES: dict[str, Callable[[Context], Predictor]] = {
     "4cnet-sep": _learned("4cnet", name="4cnet-sep", use_mpn=False, map_net=False),
     # With the consistency MPN sampling the map (mean of the sidecar's samples_default).
     "4cnet-cm": _learned("4cnet", name="4cnet-cm"),
+    # The same, with the spread of the MPN's samples as the uncertainty in place of the CN
+    # (what the generative part could add: an uncertainty of its own; docs/training.md).
+    "4cnet-cm-spread": _learned("4cnet", name="4cnet-cm-spread", confidence="spread"),
     "4cnet-paper": _learned("4cnet", name="4cnet-paper"),
     # The MPN's own map (no head, no CN): what D_PM holds and the CN is trained to judge.
     "4cnet-mpn": _learned("4cnet", name="4cnet", use_cn=False, obstacle_head=False),

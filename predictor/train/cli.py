@@ -459,6 +459,7 @@ def _run(
         "train": dataclasses.asdict(cfg),
         "samples": len(data),
         "machine": platform.processor() or platform.machine(),
+        "trained_with": trained_with(args, spec, stem, wdir, preset.name),
     }
     t0 = time.time()
     out = spec.fit(job)
@@ -498,6 +499,20 @@ def _run(
         f"wrote {side.with_suffix('.safetensors')} ({n_params(out.net) / 1e6:.2f} M params, "
         f"{tr.step} steps, {time.time() - t0:.0f} s); metrics {json.dumps(meta['held_out'])}"
     )
+
+
+def trained_with(args: TrainArgs, spec: NetSpec, stem: str, wdir: Path, preset: str) -> dict:
+    """Return ``{input stem: sha256}`` of the weights training ``stem`` read from its run's
+    weights folder (the sidecar field `predictor.learned.check_trained_with` compares with
+    the weights a network is later loaded beside)."""
+    from predictor.weights import read_sidecar
+
+    out = {}
+    for need in (*needs_of(args, spec, stem), *spec.optional):
+        path = wdir / f"{need}_{preset}.safetensors"
+        if path.is_file():
+            out[need] = read_sidecar(path)["sha256"]
+    return out
 
 
 MAP_MSE_TOLERANCE = 0.005

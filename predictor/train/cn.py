@@ -12,14 +12,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy import ndimage, stats
+from scipy import ndimage
 
+from predictor.metrics import HEIGHT_TOLERANCE, auroc
 from predictor.models import CNConfig
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer, held_out_batches, held_out_mean
 
-TOLERANCE = 0.05
+TOLERANCE = HEIGHT_TOLERANCE
 OBSTACLE = 0.8
 
 
@@ -75,17 +76,6 @@ def train_cn(
     tr.run(step, validate if held else None, progress=progress)
     net.eval()
     return net, tr
-
-
-def auroc(score: np.ndarray, positive: np.ndarray) -> float:
-    """Return the area under the ROC curve of ``score`` ranking ``positive`` cells first."""
-    score = np.asarray(score, np.float64).ravel()
-    positive = np.asarray(positive, bool).ravel()
-    n_pos, n_neg = positive.sum(), (~positive).sum()
-    if n_pos == 0 or n_neg == 0:
-        return float("nan")
-    ranks = stats.rankdata(score)
-    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
 
 @torch.no_grad()

@@ -115,6 +115,15 @@ def test_train_cmtp_then_reg_writes_loadable_weights_and_resumes(data, tmp_path,
     out = p.predict(obs, mask, np.zeros_like(obs))
     assert out.image.shape == (2, 32, 32) and np.all(out.image[mask] == 0.3)
     assert np.isfinite(out.image).all()
+    # The sidecar names the encoder it was trained with; a retrained, promoted encoder
+    # makes loading unet-reg beside it fail with the file and the fix, not predict silently.
+    enc_sha = json.loads((w / "traj_encoder_small.json").read_text())["sha256"]
+    assert side["trained_with"] == {"traj_encoder": enc_sha}
+    run = ["train", "cmtp", "--steps", "1", "--seed", "3", "--run-dir", str(tmp_path / "c2")]
+    assert main([*run, *common]) == 0
+    with pytest.raises(weights.WeightsError, match=r"unet_reg_small.* was trained with "
+                       r"traj_encoder_small .*fourcnet train reg"):
+        RegressionPredictor(resolution=7.5 / 32, root=w)
 
 
 def test_nan_loss_stops_training(tmp_path):
@@ -140,13 +149,30 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     again = json.loads((w / "mpn_small.json").read_text())
     assert again["calibration"]["split"] == "val" and again["sha256"] == side["sha256"]
     assert 0.4 <= again["threshold"] <= 0.9 and "mse_unobserved" in again["held_out"]
+    # 4cnet-cm-spread: the spread of the MPN's samples is its confidence (no CN is read).
+    from predictor.learned import FourCNet
+
+    o2 = np.zeros((2, 64, 64), np.float32)
+    m2 = np.zeros((2, 64, 64), bool)
+    m2[:, :24] = True
+    o2[m2] = 0.3
+    spread = FourCNet("4cnet-cm-spread", resolution=7.5 / 32, root=w, confidence="spread",
+                      obstacle_head=False)
+    out = spread.predict(o2, m2, np.zeros_like(o2))
+    assert spread.cn is None and spread.samples == 4 and out.confidence.shape == (2, 64, 64)
+    assert np.all(out.confidence[m2] == 1.0)
+    want = np.clip(1.0 - 2.0 * spread.last_spread, 0.0, 1.0)
+    np.testing.assert_allclose(out.confidence[~m2], want[~m2], atol=1e-6)
+    assert want[~m2].std() > 0  # the samples differ, so the spread ranks cells
+    with pytest.raises(ValueError, match="samples >= 2"):
+        FourCNet(resolution=7.5 / 32, root=w, confidence="spread", samples=1)
     # The obstacle head: trained from unet-reg's weights, calibrated on val, used by 4cnet.
     assert (
         main(["train", "obstacle", "--steps", "2", "--run-dir", str(tmp_path / "o"), *common]) == 0
     )
     head = json.loads((w / "obstacle_head_small.json").read_text())
     assert head["init"] == "unet_reg" and 0.1 <= head["threshold"] <= 0.9
-    from predictor.learned import HEAD_MARGIN, FourCNet
+    from predictor.learned import HEAD_MARGIN
 
     # A map on the model's own grid (64 cells of 0.234 m): no resampling, which would average
     # the decisions of neighbouring cells across the margin.

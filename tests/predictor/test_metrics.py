@@ -236,3 +236,21 @@ def test_table_cell_says_on_how_many_samples_a_metric_is_defined() -> None:
     assert cells[4] == "4 ± 2.24"  # every sample defined: no count
     assert cells[6] == "—"  # defined on none
     assert cells[7] == "0.75 ± 0.25 (n = 2 of 4)"
+    assert cells[8] == "—"  # no confidence: no AUROC
+
+
+def test_uncertainty_auroc_ranks_the_wrong_cells() -> None:
+    truth = np.full((1, 4, 4), 0.3, np.float32)
+    truth[0, 0, :2] = 1.0  # two true obstacles
+    pred = truth.copy()
+    pred[0, 0, 0] = 0.3  # a missed obstacle: wrong class
+    pred[0, 3, 3] = 0.5  # terrain 0.2 off: wrong height
+    pred[0, 2, 2] = 0.33  # within the height tolerance: right
+    wrong = metrics.wrong_cells(pred, truth, 0.8)
+    assert wrong.sum() == 2 and wrong[0, 0, 0] and wrong[0, 3, 3]
+    good = np.where(wrong, 0.1, 0.9).astype(np.float32)  # distrusts exactly the wrong cells
+    assert_allclose(metrics.uncertainty_auroc(pred, truth, good, None, 0.8), [1.0])
+    assert_allclose(metrics.uncertainty_auroc(pred, truth, 1 - good, None, 0.8), [0.0])
+    assert_allclose(metrics.uncertainty_auroc(pred, truth, np.full_like(pred, 0.7)), [0.5])
+    region = ~wrong  # only right cells: nothing to rank
+    assert np.isnan(metrics.uncertainty_auroc(pred, truth, good, region, 0.8)[0])

@@ -119,3 +119,22 @@ def test_shipped_4cnet_ft_beats_inpaint_on_the_held_out_rocky_family():
     ours, telea = got["4cnet-ft"], got["inpaint"]
     assert ours["mse_unobserved"] < telea["mse_unobserved"], got
     assert ours["oiou_unobserved"] > telea["oiou_unobserved"] + 0.05, got
+
+
+def test_shipped_weights_were_trained_with_the_encoders_shipped_beside_them():
+    """Every shipped network that reads a trajectory encoder names the one it was trained
+    with, and it is the shipped one (a retrained encoder promoted alone would fail here)."""
+    from predictor.learned import check_trained_with, runtime_inputs
+    from predictor.weights import WEIGHTS_DIR, read_sidecar
+
+    p = get_preset("small")
+    readers = 0
+    for side in sorted(WEIGHTS_DIR.glob("*_small.json")):
+        stem = side.name.removesuffix("_small.json")
+        rec = read_sidecar(side)
+        encoders = [n for n in runtime_inputs(stem) if n.startswith("traj_encoder")]
+        for enc in encoders:
+            assert enc in rec.get("trained_with", {}), f"{side.name} does not name its {enc}"
+        check_trained_with(stem, rec, p, WEIGHTS_DIR)
+        readers += bool(encoders)
+    assert readers >= 7  # unet-reg, the MPNs, the obstacle head, three map networks, T-AEM
