@@ -40,7 +40,7 @@ weights: $(STAMP)
 	# started from the 12-minute unet-reg before it (assets/weights/unet_reg_small.* at commit
 	# 2982f5b); a head started from the hour's overfits (docs/training.md, session 23).
 	$(VENV)/bin/fourcnet train reg --minutes 60 --steps 1000000 --promote
-	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 12 --promote
+	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 120 --steps 1000000 --promote
 	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote
 	$(VENV)/bin/fourcnet data from-trials runs/trial_data.toml --out data/trials
 	$(VENV)/bin/fourcnet train map --data data/small --mix data/trials --mix-repeat 3 --minutes 50 --promote

@@ -497,7 +497,8 @@ def _run(
     shutil.copy(run_dir / "loss.png", wdir / f"{stem}_{preset.name}_loss.png")
     print(
         f"wrote {side.with_suffix('.safetensors')} ({n_params(out.net) / 1e6:.2f} M params, "
-        f"{tr.step} steps, {time.time() - t0:.0f} s); metrics {json.dumps(meta['held_out'])}"
+        f"{tr.step} steps, {tr.elapsed():.0f} s of training across resumes, this run "
+        f"{time.time() - t0:.0f} s); metrics {json.dumps(meta['held_out'])}"
     )
 
 
