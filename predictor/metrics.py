@@ -171,14 +171,14 @@ def evaluate(
     return dict(sorted(out.items()))
 
 
-def wrong_cells(
-    pred: np.ndarray, truth: np.ndarray, threshold: float = OBSTACLE_THRESHOLD
-) -> np.ndarray:
+def wrong_cells(pred, truth, threshold: float = OBSTACLE_THRESHOLD):
     """Return True where a predicted cell is wrong: its obstacle class (``pred`` above the
     method's ``threshold``, ``truth`` above 0.8) differs from the truth's, or it is terrain
-    more than `HEIGHT_TOLERANCE` from the true height."""
+    more than `HEIGHT_TOLERANCE` from the true height. Numpy arrays give a bool array, torch
+    tensors a bool tensor (the CN's training target, `train.cn.correctness`, is its
+    complement)."""
     po, to = pred > threshold, truth > OBSTACLE_THRESHOLD
-    close = np.abs(pred - truth) <= HEIGHT_TOLERANCE
+    close = abs(pred - truth) <= HEIGHT_TOLERANCE
     return ~((po == to) & (to | close))
 
 

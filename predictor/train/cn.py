@@ -1,9 +1,9 @@
 """Training of the confidence network on D_PM (paper Sec. VI.C, Eq. 14).
 
 Target: per-cell correctness of the MPN's prediction against ground truth, 1 where the cell
-is right: same obstacle class (threshold 0.8) and, for terrain, within TOLERANCE of the true
-image value (0.05 = 25 mm of height at z_max 0.3 m). Loss: MSE between confidence and target
-over every cell, as Eq. 14.
+is right: same obstacle class (threshold 0.8) and, for terrain, within
+`metrics.HEIGHT_TOLERANCE` of the true image value (0.05 = 25 mm of height at z_max 0.3 m).
+Loss: MSE between confidence and target over every cell, as Eq. 14.
 """
 
 from __future__ import annotations
@@ -14,23 +14,21 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from predictor.metrics import HEIGHT_TOLERANCE, auroc
+from predictor.metrics import auroc, wrong_cells
 from predictor.models import CNConfig
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer, held_out_batches, held_out_mean
 
-TOLERANCE = HEIGHT_TOLERANCE
 OBSTACLE = 0.8
 
 
 def correctness(
     pred: torch.Tensor, truth: torch.Tensor, threshold: float = OBSTACLE
 ) -> torch.Tensor:
-    """Return 1 where the predicted cell is right (obstacle class and height tolerance)."""
-    po, to = pred > threshold, truth > OBSTACLE
-    close = (pred - truth).abs() <= TOLERANCE
-    return ((po == to) & (to | close)).float()
+    """Return 1 where the predicted cell is right (obstacle class and height tolerance):
+    the complement of `metrics.wrong_cells`, which Table I's AUROC ranks."""
+    return (~wrong_cells(pred, truth, threshold)).float()
 
 
 def train_cn(
