@@ -14,7 +14,9 @@ The trials now last 40 s (each bridged run's start-up, ~10 s, is most of the res
 57.5 %, free-running 58.4 / 52.0 % (each robot >= 32 %; load average 2-3). Hence
 the free-running bound is relative: at least half the in-process coverage, a sanity check
 that free-running stacks explore like the in-process team (they moved, explored, exchanged
-and kept their budgets, checked exactly); exactness is the lockstep test's job.
+and kept their budgets, checked exactly); exactness is the lockstep test's job. (Those
+figures were measured with a 3 m radio range; the range is now beyond the world's diagonal,
+see COMMS_RANGE.)
 """
 
 from __future__ import annotations
@@ -33,13 +35,17 @@ from testbed.app.worlds import trial_config
 
 MAX_TIME = 40.0  # s of sim time: TICKS control ticks of 0.1 s
 TICKS = 400
+COMMS_RANGE = 12.0
 TRIAL = {
     "terrain": {"size": [8, 8], "obstacles": {"fraction": 0.06}},
     "robots": 2,
     "predictor": "npe",
     "max_time": MAX_TIME,
     "budget_energy": 25.0,
-    "sim": {"comms": {"range": 3.0}},
+    # Beyond the world's diagonal (11.3 m): every round reaches the teammate wherever the
+    # free-running robots drive, so "exchanged trajectories" is checked exactly, not by luck
+    # (at 3 m, one free-running robot in CI never came in range: 0 exchanges).
+    "sim": {"comms": {"range": COMMS_RANGE}},
     # The paper's utility plans in ~5 ms; the default visibility one takes ~0.1 s a cycle.
     "planner": {"max_speed": 0.3, "utility": "paper"},
     "record": False,
@@ -58,7 +64,7 @@ FLAGS = [
     "--budget-energy",
     "25",
     "--sim-comms-range",
-    "3",
+    str(COMMS_RANGE),
     "--planner-max-speed",
     "0.3",
     "--planner-utility",
