@@ -14,17 +14,15 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from predictor.metrics import auroc, wrong_cells
+from predictor.metrics import OBSTACLE_THRESHOLD, auroc, wrong_cells
 from predictor.models import CNConfig
 from predictor.presets import Preset
 from predictor.train.data import ArrayData
 from predictor.train.loop import TrainConfig, Trainer, held_out_batches, held_out_mean
 
-OBSTACLE = 0.8
-
 
 def correctness(
-    pred: torch.Tensor, truth: torch.Tensor, threshold: float = OBSTACLE
+    pred: torch.Tensor, truth: torch.Tensor, threshold: float = OBSTACLE_THRESHOLD
 ) -> torch.Tensor:
     """Return 1 where the predicted cell is right (obstacle class and height tolerance):
     the complement of `metrics.wrong_cells`, which Table I's AUROC ranks."""
@@ -36,7 +34,7 @@ def train_cn(
     preset: Preset,
     cfg: TrainConfig,
     run_dir: Path,
-    threshold: float = OBSTACLE,
+    threshold: float = OBSTACLE_THRESHOLD,
     resume: bool = False,
     progress: bool = True,
     cn: CNConfig | None = None,
@@ -77,7 +75,9 @@ def train_cn(
 
 
 @torch.no_grad()
-def cn_metrics(net, data: ArrayData, threshold: float = OBSTACLE, n: int = 300) -> dict[str, float]:
+def cn_metrics(
+    net, data: ArrayData, threshold: float = OBSTACLE_THRESHOLD, n: int = 300
+) -> dict[str, float]:
     """Return the CN's held-out MSE (Eq. 14) and how well uncertainty ranks wrong cells.
 
     AUROC of (1 - confidence) against "the prediction is wrong" on unobserved cells, next to
