@@ -26,7 +26,7 @@ from scipy import stats
 from predictor import metrics, registry
 from predictor.data.store import MapDataset
 from predictor.forward import map_forward
-from predictor.learned import HEAD_MARGIN, _tensors
+from predictor.learned import _tensors, head_combine
 
 torch.set_num_threads(1)
 
@@ -52,8 +52,12 @@ def link(t: np.ndarray, reach: float) -> np.ndarray:
     return np.stack(out)
 
 
-def square(x: torch.Tensor, k: int) -> torch.Tensor:
-    return torch.nn.functional.max_pool2d(x, k, 1, k // 2) > 0.5
+def grow(x: torch.Tensor, times: int) -> torch.Tensor:
+    """``x`` dilated by a 3 x 3 square ``times`` times: `head_combine` adds one more, so the
+    rule's square is 3 + 2 * times cells wide."""
+    for _ in range(times):
+        x = torch.nn.functional.max_pool2d(x, 3, 1, 1)
+    return x
 
 
 def main(data: str) -> None:
@@ -85,20 +89,17 @@ def main(data: str) -> None:
             prob = torch.sigmoid(logits)
         tt = torch.from_numpy(t[:, None])
         joined = torch.from_numpy(link(t > 0.5, 8)[:, None].astype(np.float32))
+        # The trajectory image each rule hands `head_combine`, which keeps the 3 x 3 cells
+        # around every set cell free.
         rules = {
-            "3x3": square(tt, 3),
-            "5x5": square(tt, 5),
-            "7x7": square(tt, 7),
-            "link8+3": square(joined, 3),
-            "link8+5": square(joined, 5),
+            "3x3": tt,
+            "5x5": grow(tt, 1),
+            "7x7": grow(tt, 2),
+            "link8+3": joined,
+            "link8+5": grow(joined, 1),
         }
         for name, driven in rules.items():
-            obstacle = (prob >= p.head_threshold) & ~driven
-            img = torch.where(
-                obstacle,
-                own.clamp(min=p.threshold + HEAD_MARGIN),
-                own.clamp(max=p.threshold - HEAD_MARGIN),
-            )
+            img = head_combine(own, prob, driven, p.head_threshold, p.threshold)
             img = torch.where(bt["mask"] > 0.5, bt["observed"], img)[:, 0].numpy()
             v = metrics.vts(img[multi], full[multi], unobs, p.threshold)
             o = metrics.oiou(img[multi], truth[multi], unobs, p.threshold)
