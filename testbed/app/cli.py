@@ -47,6 +47,12 @@ COMMANDS: tuple[Command, ...] = (
             "stand-in)", "testbed.app.bridge.cli:main_serve"),
     Command("robot", "run one robot's 4CNet-E stack against `fourcnet serve`",
             "testbed.app.bridge.cli:main_robot"),
+    Command("predictors", "list the installed map predictors (core, experimental, plugins)",
+            "testbed.app.catalog_cli:main_predictors"),
+    Command("planners", "list the installed exploration planners (core, experimental, plugins)",
+            "testbed.app.catalog_cli:main_planners"),
+    Command("compare", "check that two studies' results.csv agree trial by trial",
+            "testbed.app.catalog_cli:main_compare"),
 )  # fmt: skip
 
 

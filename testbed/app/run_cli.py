@@ -1,7 +1,7 @@
 """``fourcnet run``: one exploration trial from flags, a TOML file and a world preset.
 
 Every TrialConfig field is a flag (``--seed``, ``--terrain.size 30 30``, ``--sim.comms.csp
-0.5``; the dashed spellings of earlier releases, ``--terrain-size 30,30``, still work);
+0.5``; dashed spellings such as ``--terrain-size 30,30`` are accepted too);
 ``--config FILE.toml`` reads the same fields from TOML. Precedence, lowest first: the
 TrialConfig defaults, the ``--world`` preset (`testbed.app.worlds`), the TOML file, the flags.
 ``--help`` shows the defaults that apply, so with ``--config`` or ``--world`` it shows theirs.

@@ -1,0 +1,48 @@
+"""The core methods give the same trials as the reference results in tests/reference/.
+
+The references were written by the code before the registries and the planner protocol
+(trials are deterministic). This file re-runs a few of them in the suite; the whole check is
+a command (docs/results.md):
+
+    fourcnet study runs/table2.toml --only size=15x15 --only budget=medium --out OUT
+    fourcnet compare tests/reference/table2.csv OUT/table2
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REFERENCE = Path(__file__).parent / "reference"
+EXACT = json.loads((REFERENCE / "team_coverage_exact.json").read_text())
+TABLE2 = ["--world", "hilly-garden", "--terrain.size", "15", "15", "--budget", "medium",
+          "--sim.comms.csp", "1.0", "--robots", "3"]
+
+CASES = [
+    # (reference key, flags)
+    ("table2/npe__hilly-garden-15x15__r3__center__medium__s2",
+     ["--predictor", "npe", "--layout", "center", "--seed", "2", *TABLE2]),
+    ("table2/4cnet__hilly-garden-15x15__r3__random__medium__s3",
+     ["--predictor", "4cnet", "--layout", "random", "--seed", "3", *TABLE2]),
+    ("paper_planner/oracle__hilly-garden-15x15__r3__opposite__medium__s4",
+     ["--predictor", "oracle", "--planner", "paper", "--layout", "opposite", "--seed", "4",
+      *TABLE2]),
+    ("default/4cnet__sparse-15x15__r3__opposite__medium__s0", []),
+]
+
+
+@pytest.mark.parametrize("key,flags", CASES, ids=[c[0].split("/")[0] for c in CASES])
+def test_core_trial_matches_the_reference(key: str, flags: list[str], tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "testbed.cli", "run", "--out", str(out), "--no-record",
+         "--no-progress", *flags],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    (summary,) = out.glob("*/*/summary.json")
+    assert json.loads(summary.read_text())["team_coverage"] == EXACT[key]
