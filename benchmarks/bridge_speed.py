@@ -1,5 +1,5 @@
 """Bridge speed: publish -> receive latency, message rates, and the fastest real time two
-external 4CNet-E stacks keep up with (issue 11).
+external 4CNet-E stacks keep up with.
 
     python -m benchmarks.bridge_speed [--seconds 20] [--rates 2,4,6,8,12]
         [--out benchmarks/out/bridge_speed.json]

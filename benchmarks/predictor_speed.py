@@ -1,5 +1,5 @@
 """Predictor speed: per-module latency of the shipped small 4CNet, end to end per method, and
-prediction time per robot per planning cycle in 30 x 30 m trials (issue 10, item 5).
+prediction time per robot per planning cycle in 30 x 30 m trials.
 
     python -m benchmarks.predictor_speed [--repeats 5] [--threads 1] [--trial-time 30]
                                          [--out benchmarks/out/predictor_speed.json]
@@ -12,7 +12,7 @@ prediction time per robot per planning cycle in 30 x 30 m trials (issue 10, item
 3. In the loop: a 30 x 30 m trial (sparse world, 3 robots, medium budget, `--trial-time`
    simulated seconds, no recording) per method; prediction wall time / (planning cycles x
    robots), and the row-cache hit share.
-Targets (issue 10): `4cnet` <= 50 ms at batch 1 and <= 30 ms per robot at batch 6;
+Targets: `4cnet` <= 50 ms at batch 1 and <= 30 ms per robot at batch 6;
 <= 150 ms per robot per cycle on 30 x 30 m for `4cnet`, `aem` and `taem`. fp32; torch runs
 ``--threads`` threads (a study worker runs one).
 """

@@ -1,4 +1,4 @@
-"""LiDAR scan cost against heightfield tile size, per world preset (issue 9: study wall time).
+"""LiDAR scan cost against heightfield tile size, per world preset.
 
     python -m benchmarks.scan_speed [--worlds garden,hilly-garden] [--size 30]
         [--tiles 10,15,30] [--seconds 10] [--out benchmarks/out/scan_speed.json]

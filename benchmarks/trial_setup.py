@@ -1,4 +1,4 @@
-"""Trial set-up time with and without the per-process terrain cache (issue 9: study wall time).
+"""Trial set-up time with and without the per-process terrain cache.
 
     python -m benchmarks.trial_setup [--world hilly-garden] [--sizes 15,30] [--seed 2]
         [--repeats 3] [--out benchmarks/out/trial_setup.json]

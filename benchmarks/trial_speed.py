@@ -1,4 +1,4 @@
-"""Trial speed: wall time and real-time factor of default trials, split by stage (issue 3).
+"""Trial speed: wall time and real-time factor of default trials, split by stage.
 
     python -m benchmarks.trial_speed [--seeds 3] [--out benchmarks/out/trial_speed.json]
 

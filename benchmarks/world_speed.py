@@ -1,4 +1,4 @@
-"""World speed: real-time factor of the full sensing loop against bare physics (issue 2).
+"""World speed: real-time factor of the full sensing loop against bare physics.
 
     python -m benchmarks.world_speed [--seconds 20] [--out benchmarks/out/world_speed.json]
 

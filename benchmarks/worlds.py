@@ -1,4 +1,4 @@
-"""World presets: obstacle share, count, placement time and free-space connectivity (issue 9).
+"""World presets: obstacle share, count, placement time and free-space connectivity.
 
     python -m benchmarks.worlds [--seeds 5] [--sizes 15,30] [--out benchmarks/out/worlds.json]
 
