@@ -44,10 +44,8 @@ weights: $(STAMP)
 	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote
 	$(VENV)/bin/fourcnet data from-trials runs/trial_data.toml --out data/trials
 	$(VENV)/bin/fourcnet train map --data data/small --mix data/trials --mix-repeat 3 --minutes 50 --promote
-	$(VENV)/bin/fourcnet data predicted --predictor 4cnet-base-map --data data/small --out data/small-pm-map
+	$(VENV)/bin/fourcnet data predicted --map-stem map_net --data data/small --out data/small-pm-map
 	$(VENV)/bin/fourcnet train cn --pm-data data/small-pm-map --minutes 12 --promote
-	$(VENV)/bin/fourcnet train cmtp --encoder spatial --minutes 42 --promote
-	$(VENV)/bin/fourcnet train map --encoder spatial --data data/small --mix data/trials --mix-repeat 3 --minutes 36 --promote
 	$(VENV)/bin/fourcnet data generate --family garden --count 4000 --seed 1 --out data/garden
 	$(VENV)/bin/fourcnet train map --finetune --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote
 	$(VENV)/bin/fourcnet train map --finetune --finetune-from map_net_ft --edge-weight 0.1 --data data/small --mix data/garden --mix-repeat 2 --lr 1e-4 --minutes 50 --precision fp32 --promote

@@ -31,14 +31,15 @@ Split = Literal["test", "val", "heldout", "train", "all"]
 class EvalArgs:
     """The flags of ``fourcnet eval``."""
 
-    methods: tuple[str, ...] = ("npe", "inpaint", "inpaint-ns")
-    """Predictor names, comma-separated (e.g. db,inpaint,unet-reg,4cnet)."""
+    methods: tuple[str, ...] = ("npe", "inpaint")
+    """Predictor names, comma-separated (e.g. db,inpaint,unet-reg,4cnet; `fourcnet
+    predictors` lists them)."""
     data: Path = Path("data/small")
     """Dataset folder (`fourcnet data generate`)."""
     split: Split = "test"
     """test (Table I), val (calibration maps), heldout (both), train or all."""
     weights_dir: Path | None = None
-    """Folder of learned weights (None: the shipped assets/weights)."""
+    """Folder of learned weights (None: $FOURCNET_WEIGHTS, else the shipped weights)."""
     csp: tuple[float, ...] = (0.25, 0.5, 1.0)
     """CSP values to evaluate, comma-separated."""
     limit: int | None = None
@@ -66,7 +67,8 @@ class BuildDbArgs:
     count: int = 5000
     """Training maps kept (paper: 5000)."""
     out: Path | None = None
-    """Database file (None: DB's standard path, assets/weights/db_small.npz)."""
+    """Database file (None: db_small.npz in the weights folder, where predictor db reads
+    it)."""
 
 
 def main_eval(argv: list[str], prog: str = "fourcnet eval") -> int:
@@ -97,12 +99,12 @@ def main_build_db(argv: list[str], prog: str = "fourcnet build-db") -> int:
 def run_build_db(ns: BuildDbArgs) -> int:
     """Build the DB database from the training split's ground-truth maps."""
     from predictor.baselines import DatabasePredictor
-    from predictor.baselines.db import DEFAULT_DATABASE
+    from predictor.baselines.db import default_database
     from predictor.data.store import MapDataset
 
     if ns.count < 1:
         raise ConfigError(f"--count = {ns.count}; keep at least 1 training map")
-    out = Path(ns.out) if ns.out else DEFAULT_DATABASE
+    out = Path(ns.out) if ns.out else default_database()
     if out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give the database file (e.g. db.npz)")
     ensure_dir(out.parent, "--out")
@@ -194,12 +196,13 @@ def _check_flags(ns: EvalArgs) -> tuple[list[str], tuple[float, ...]]:
     names = [m.strip() for m in ns.methods if m.strip()]
     if not names:
         raise ConfigError("--methods is empty; give comma-separated predictor names")
-    choices = [m for m in registry.names() if m not in registry.NEEDS_WORLD]  # trials only
     for m in names:
-        if m not in choices:
-            raise ConfigError(
-                f"--methods: unknown predictor {m!r}; choose from {', '.join(choices)}"
-            )
+        if m not in registry.names():
+            raise ConfigError(f"--methods: {registry.PREDICTORS.unknown(m)}")
+        if registry.needs_world(m):
+            choices = [n for n in registry.names() if not registry.needs_world(n)]
+            raise ConfigError(f"--methods: predictor {m!r} reads the world's ground truth "
+                              f"(trials only); choose from {', '.join(choices)}")
     methods = ",".join(names)
     if len(set(names)) != len(names):
         raise ConfigError(f"--methods {methods!r} names a method twice")

@@ -1,7 +1,8 @@
-"""Learned predictors behind the interface: 4CNet, 4CNet without CN, unet-reg, AEM, T-AEM.
+"""Learned predictors behind the interface: the 4CNet pipelines, unet-reg, AEM and T-AEM.
 
-Each loads its weights (``assets/weights/<stem>_<preset>.safetensors`` + sidecar; the
-sidecar's architecture config is checked against what the preset expects) and predicts
+Each loads its weights (``<stem>_<preset>.safetensors`` + sidecar from the weights folder,
+`testbed.core.resources.weights_dir`; the sidecar's architecture config is checked against
+what the preset expects) and predicts
 batches over robots, on the preset's grid via ``predictor.tiling``. Every call is seeded:
 the sampler's noise comes from a generator per call and model window, derived from
 ``seed``, the call count and the window index (`window_seed`), so a trial is reproducible
@@ -25,9 +26,10 @@ from predictor.consistency import sample, sample_steps
 from predictor.device import resolve_device
 from predictor.forward import from_signed, map_forward, mpn_cond, obstacle_logits, reg_forward
 from predictor.models import config_dict
-from predictor.presets import DEFAULT_PRESET, WEIGHTS, Preset, get_preset, traj_encoder_of
+from predictor.presets import DEFAULT_PRESET, TRAJ_ENCODER, WEIGHTS, Preset, get_preset
 from predictor.tiling import predict_tiled, window_starts
-from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, read_sidecar
+from predictor.weights import WeightsError, load_weights, read_sidecar
+from testbed.core.resources import weights_dir
 
 HEAD_MARGIN = 0.02  # with an obstacle head, free cells stay this far below the threshold
 _WINDOW_STRIDE = 0x9E3779B97F4A7C15  # odd 64-bit constant (2^64 / golden ratio): window seeds
@@ -36,19 +38,20 @@ _WINDOW_STRIDE = 0x9E3779B97F4A7C15  # odd 64-bit constant (2^64 / golden ratio)
 Given = Mapping[str, tuple[torch.nn.Module, dict[str, Any]]]
 
 
-def weights_path(name: str, preset: str = DEFAULT_PRESET, root: Path = WEIGHTS_DIR) -> Path:
-    """Return the weights file of network ``name`` in ``preset``."""
-    return Path(root) / f"{name}_{preset}.safetensors"
+def weights_path(name: str, preset: str = DEFAULT_PRESET, root: Path | None = None) -> Path:
+    """Return the weights file of network ``name`` in ``preset`` in folder ``root`` (None:
+    `weights_dir`)."""
+    return weights_dir(root) / f"{name}_{preset}.safetensors"
 
 
 def build_network(stem: str, cfg: Any, preset: Preset, token_dim: int = 0) -> torch.nn.Module:
     """Return a fresh network for weights ``stem`` from its architecture config ``cfg``;
     ``token_dim`` is the trajectory encoder's token size (the U-Nets attend to it)."""
-    if stem.startswith("traj_encoder"):
+    if stem == TRAJ_ENCODER:
         return cfg.build(1)
     if stem in ("mpn", "mpn_paper"):
         return cfg.denoiser(token_dim)
-    if stem in ("unet_reg", "obstacle_head", "map_net", "map_net_traj", "map_net_ft"):
+    if stem in ("unet_reg", "obstacle_head", "map_net", "map_net_ft"):
         return cfg.build(token_dim)
     if stem == "cn":
         return cfg.build()
@@ -58,11 +61,12 @@ def build_network(stem: str, cfg: Any, preset: Preset, token_dim: int = 0) -> to
 def load_network(
     stem: str,
     preset: str | Preset = DEFAULT_PRESET,
-    root: Path = WEIGHTS_DIR,
+    root: Path | None = None,
     token_dim: int = 0,
     given: Given | None = None,
 ) -> tuple[torch.nn.Module, dict[str, Any]]:
-    """Return ``(network, sidecar record)`` of weights ``stem`` of ``preset`` from ``root``.
+    """Return ``(network, sidecar record)`` of weights ``stem`` of ``preset`` from folder
+    ``root`` (None: `weights_dir`).
 
     The sidecar's architecture config must be the one the preset expects for ``stem``
     (`Preset.expected_config`: only the ablation fields may differ); otherwise WeightsError
@@ -73,6 +77,7 @@ def load_network(
     if given and stem in given:
         return given[stem]
     p = get_preset(preset) if isinstance(preset, str) else preset
+    root = weights_dir(root)
     path = weights_path(stem, p.name, root)
     rec = read_sidecar(path)
     bad = p.config_mismatch(stem, rec.get("config", {}))
@@ -84,7 +89,7 @@ def load_network(
             f"{WEIGHTS.get(stem, stem)} --preset {p.name}` or restore the file from the "
             "repository"
         )
-    check_trained_with(stem, rec, p, Path(root), given)
+    check_trained_with(stem, rec, p, root, given)
     cfg = p.expected_config(stem, rec.get("config"))
     net = build_network(stem, cfg, p, token_dim)
     load_weights(net, path, config_dict(cfg))
@@ -94,20 +99,19 @@ def load_network(
 
 # The weights a network reads while it predicts (not those it only started from): the
 # trajectory encoder whose tokens or embedding it takes, and the 4cnet MPN's unet-reg prior.
-_TOKEN_READERS = frozenset(
-    ("unet_reg", "mpn", "mpn_paper", "obstacle_head", "map_net", "map_net_traj", "map_net_ft")
-)
+_TOKEN_READERS = frozenset(("unet_reg", "mpn", "mpn_paper", "obstacle_head", "map_net",
+                            "map_net_ft"))
 
 
 def runtime_inputs(stem: str) -> tuple[str, ...]:
     """Return the weights stems network ``stem`` reads at prediction time: the trajectory
-    encoder it attends to (`traj_encoder_of`), and for the 4cnet MPN also unet-reg, its prior.
-    AEM and the CN read none (T-AEM reads the pooled encoder's embedding)."""
+    encoder whose tokens it attends to, and for the 4cnet MPN also unet-reg, its prior. AEM
+    and the CN read none (T-AEM reads the encoder's embedding)."""
     if stem == "taem":
-        return ("traj_encoder",)
+        return (TRAJ_ENCODER,)
     if stem not in _TOKEN_READERS:
         return ()
-    return (traj_encoder_of(stem), "unet_reg") if stem == "mpn" else (traj_encoder_of(stem),)
+    return (TRAJ_ENCODER, "unet_reg") if stem == "mpn" else (TRAJ_ENCODER,)
 
 
 def check_trained_with(
@@ -144,13 +148,11 @@ def check_trained_with(
 
 def load_traj_encoder(
     preset: str | Preset = DEFAULT_PRESET,
-    root: Path = WEIGHTS_DIR,
+    root: Path | None = None,
     given: Given | None = None,
-    stem: str = "traj_encoder",
 ):
-    """Return a CMTP trajectory encoder (``traj_encoder`` or ``traj_encoder_spatial``) and
-    its sidecar."""
-    return load_network(stem, preset, root, 0, given)
+    """Return the CMTP trajectory encoder and its sidecar."""
+    return load_network(TRAJ_ENCODER, preset, root, 0, given)
 
 
 def window_seed(seed: int, call: int, window: int) -> int:
@@ -236,14 +238,9 @@ class _Learned(ABC):
     """Give the model the whole map on its grid as one window (`predict_tiled`'s ``whole``)."""
     CACHE_ROWS = 512
     CHANNELS_LAST = False
-    """Keep the networks' 4-D weights channels-last on the CPU (`_to_device`): 13-25 % off
-    the U-Net's time on this CPU in interleaved runs (README, session 17); off where it
-    measured slower (AEM's small windows, which have their own inference copy)."""
-    blind_encoder = False
-    """Ablation at inference (`_encode`): the trajectory encoder is given an empty image, so
-    no network sees the trajectory through it; the trajectory image still reaches the
-    obstacle decisions (driven cells stay free) and the CN, so only the encoder's
-    contribution is removed."""
+    """Keep the networks' 4-D weights channels-last on the CPU (`_to_device`): faster for
+    the U-Nets on x86 CPUs; off where it is slower (AEM's small windows, which have their
+    own inference copy)."""
 
     def __init__(self, preset: str, resolution: float | None, seed: int, device: str) -> None:
         self.preset = get_preset(preset)
@@ -251,7 +248,6 @@ class _Learned(ABC):
         self.seed = seed
         self.calls = 0
         self.device = resolve_device(device)
-        self.obstacle_reach: float | None = None  # `Prediction.obstacle_reach`
         self._cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
         self._enc_cache: dict[bytes, tuple[torch.Tensor, torch.Tensor]] = {}
         self.cache_hits = 0
@@ -274,10 +270,7 @@ class _Learned(ABC):
         Per row, cached by the trajectory image's bytes: a robot's received trajectories
         change only when an exchange brings new points, so most planning cycles reuse them.
         The encoder is deterministic (eval mode), so results equal an uncached pass.
-        With `blind_encoder` it encodes an empty image instead.
         """
-        if self.blind_encoder:
-            traj = torch.zeros_like(traj)
         shape = str(tuple(traj.shape[-2:])).encode()
         keys = [
             hashlib.blake2b(np.packbits(t > 0.5).tobytes(), digest_size=20).digest() + shape
@@ -340,12 +333,7 @@ class _Learned(ABC):
                 self.preset.world_size,
                 whole=self.whole_map,
             )
-        return Prediction(
-            image=img,
-            confidence=conf,
-            threshold=self.threshold,
-            obstacle_reach=self.obstacle_reach,
-        )
+        return Prediction(image=img, confidence=conf, threshold=self.threshold)
 
 
 def _tensors(obs, mask, traj, device: torch.device | None = None) -> dict[str, torch.Tensor]:
@@ -372,11 +360,12 @@ class RegressionPredictor(_Learned):
         preset: str = DEFAULT_PRESET,
         resolution: float | None = None,
         seed: int = 0,
-        root: Path = WEIGHTS_DIR,
+        root: Path | None = None,
         given: Given | None = None,
         device: str = "cpu",
     ) -> None:
         super().__init__(preset, resolution, seed, device)
+        root = weights_dir(root)
         self.traj, _ = load_traj_encoder(self.preset, root, given)
         self.net, rec = load_network("unet_reg", self.preset, root, self.traj.token_dim, given)
         self.threshold = float(rec.get("threshold", 0.8))
@@ -388,175 +377,61 @@ class RegressionPredictor(_Learned):
         return out[:, 0].cpu().numpy(), None
 
 
-class FourCNet(_Learned):
-    """4CNet: CMTP trajectory tokens, the map (unet-reg prior, optionally refined by the
-    consistency MPN), the obstacle head's obstacle decisions and the confidence network.
 
-    ``use_mpn=False`` takes the prior as the map: measured on the held-out maps the
-    consistency MPN does not change it (docs/training.md: MSE 2820 vs 2823, OIOU and FSIM
-    equal to three digits), and it costs most of a call; the MPN stays selectable
-    (``4cnet-cm``). Without the MPN, ``map_net`` ("auto": when the weights folder has
-    ``map_net_<preset>``, as the shipped one does) replaces the prior and the obstacle head
-    by the map network, one pass for the map and the obstacle logits (the shipped
-    ``4cnet``; ``map_net=False`` is ``4cnet-sep``).
-    This pipeline is deterministic, so it shares the row cache of `_Learned`.
-    ``use_mpn=True``: ``samples`` one-step (or ``steps``-step) samples are drawn batched and
-    the map is their mean; after a call ``last_spread`` holds their per-cell standard
-    deviation on the model grid (None for one sample). ``use_cn=False`` is the paper's
-    4CNet-C-E: no confidence (the planner then uses uniform uncertainty). ``given`` (stem ->
-    network and record) replaces weights files by networks in memory. ``map_stem`` picks the
-    map network (``map_net_traj``: 4cnet-traj's, with the encoder `traj_encoder_of` names);
-    ``blind_encoder`` is the no-trajectory-encoder ablation (`_Learned.blind_encoder`).
+class FourCNet(_Learned):
+    """4CNet: the CMTP trajectory encoder, whose tokens every network of a pipeline attends
+    to, a map, obstacle decisions on it (`head_combine`) and the confidence network (CN).
+
+    Each pipeline is a subclass: `MapNetFourCNet` (the map network: map and obstacle logits
+    in one pass), `MPNFourCNet` (the consistency MPN sampling the map), `SeparateHeadFourCNet`
+    (unet-reg's map and a separate obstacle head). ``use_cn=False`` is the paper's 4CNet-C-E:
+    no confidence (the planner then uses uniform uncertainty). ``root`` is the weights folder
+    (None: `weights_dir`); ``given`` (stem -> network and record) replaces weights files by
+    networks in memory.
     """
 
     CHANNELS_LAST = True
 
     def __init__(
         self,
-        name: str = "4cnet",
-        preset: str = DEFAULT_PRESET,
-        resolution: float | None = None,
-        seed: int = 0,
-        use_cn: bool = True,
-        steps: int | None = None,
-        samples: int | None = None,
-        root: Path = WEIGHTS_DIR,
-        obstacle_head: bool | str = "auto",
-        given: Given | None = None,
-        use_mpn: bool = True,
-        device: str = "cpu",
-        map_net: bool | str = "auto",
-        map_stem: str = "map_net",
-        blind_encoder: bool = False,
-        obstacle_reach: float | None = None,
-        confidence: str = "cn",
+        name: str,
+        preset: str,
+        resolution: float | None,
+        seed: int,
+        device: str,
+        root: Path | None,
+        given: Given | None,
     ) -> None:
         super().__init__(preset, resolution, seed, device)
-        if confidence not in ("cn", "spread"):
-            raise ValueError(f"FourCNet confidence must be 'cn' or 'spread', got {confidence!r}")
-        if obstacle_reach is not None and not obstacle_reach >= 0:
-            raise ValueError(
-                f"FourCNet obstacle_reach must be >= 0 m or None, got {obstacle_reach}"
-            )
-        self.obstacle_reach = obstacle_reach
-        self.blind_encoder = blind_encoder
-        self.name = name if use_cn else f"{name}-nocn"
-        stem = "mpn_paper" if name == "4cnet-paper" else "mpn"
-        p = self.preset
-        # The map network (map + obstacle logits in one pass) replaces the prior and the
-        # obstacle head when the MPN is not used ("auto": when the weights folder has one).
-        # ``map_stem`` map_net_traj is 4cnet-traj's, conditioned on the spatial encoder.
-        self.map_net = None
-        has_map = (given is not None and map_stem in given) or weights_path(
-            map_stem, p.name, root
-        ).is_file()
-        use_map = (
-            not use_mpn
-            and name != "4cnet-paper"
-            and (map_net is True or (map_net == "auto" and has_map))
-        )
-        enc = traj_encoder_of(map_stem) if use_map else "traj_encoder"
-        self.traj, _ = load_traj_encoder(p, root, given, enc)
-        token_dim = self.traj.token_dim
-        if use_map:
-            self.map_net, rec = load_network(map_stem, p, root, token_dim, given)
-            self._init_map_net(rec, use_cn, obstacle_head, root, given)
-            return
-        self.mpn, rec = load_network(stem, p, root, token_dim, given)
-        self.prior_net = None
-        if rec["config"].get("prior"):
-            self.prior_net, _ = load_network("unet_reg", p, root, token_dim, given)
-        if not use_mpn and self.prior_net is None:
-            raise WeightsError(
-                f"{weights_path(stem, p.name, root)}: use_mpn=False takes the unet-reg prior "
-                "as the map, but this MPN has no prior (the paper variant); use the MPN"
-            )
-        self.use_mpn = use_mpn
-        self.deterministic = not use_mpn
-        self.steps = int(steps or rec.get("steps_default", 1))
-        self.samples = int(samples or rec.get("samples_default", 1))
-        # "spread": the confidence is 1 - 2 x the samples' per-cell standard deviation (the
-        # MPN's own uncertainty, in place of the CN's): the MPN with two samples or more.
-        self.spread_confidence = confidence == "spread"
-        if self.spread_confidence and (not use_mpn or self.samples < 2):
-            raise ValueError(
-                f"{name}: confidence='spread' needs the MPN with samples >= 2 (got use_mpn="
-                f"{use_mpn}, samples={self.samples})"
-            )
-        self.threshold = float(rec.get("threshold", 0.8))
-        self.last_spread = None
-        self.cn = None
-        if use_cn and not self.spread_confidence:
-            self.cn, _ = load_network("cn", p, root, 0, given)
-        # The obstacle head decides obstacle cells (4cnet only; "auto" = when the weights
-        # folder has one, as the shipped one does).
-        self.head = None
+        self.name = name
+        self.root = weights_dir(root)
+        self.given = given
+        self.traj, _ = load_traj_encoder(self.preset, self.root, given)
+        self.cn: torch.nn.Module | None = None
+        self.head: torch.nn.Module | None = None
         self.head_threshold = 0.5
-        head_file = weights_path("obstacle_head", p.name, root)
-        if name != "4cnet-paper" and (
-            obstacle_head is True or (obstacle_head == "auto" and head_file.is_file())
-        ):
-            self.head, hrec = load_network("obstacle_head", p, root, token_dim, given)
-            self.head_threshold = float(hrec.get("threshold", 0.5))
-        elif obstacle_head is False:
-            self.name += "-nohead"
-        self._to_device(self.traj, self.mpn, self.prior_net, self.cn, self.head)
 
-    def _init_map_net(self, rec: dict, use_cn: bool, obstacle_head, root, given) -> None:
-        """The rest of `__init__` for the map-network pipeline (deterministic)."""
-        self.mpn = self.prior_net = self.head = None
-        self.use_mpn = False
-        self.deterministic = True
-        self.steps = self.samples = 1
-        self.last_spread = None
-        self.threshold = float(rec.get("threshold", 0.8))
-        self.head_threshold = float(rec.get("head_threshold", 0.5))
-        self.use_head = obstacle_head is not False
-        if not self.use_head:
-            self.name += "-nohead"
-        self.cn = load_network("cn", self.preset, root, 0, given)[0] if use_cn else None
-        self._to_device(self.traj, self.map_net, self.cn)
+    def _load(self, stem: str) -> tuple[torch.nn.Module, dict[str, Any]]:
+        """Return weights ``stem`` (attending to the trajectory encoder's tokens) and its
+        sidecar."""
+        return load_network(stem, self.preset, self.root, self.traj.token_dim, self.given)
 
-    def _model(self, obs, mask, traj, window):
-        if self.map_net is not None:
-            return self._map_net_model(obs, mask, traj)
-        b = _tensors(obs, mask, traj, self.device)
-        n = len(obs)
-        _, tokens = self._encode(b["traj"])  # the prior, the MPN and the head share it
-        prior = None
-        if self.prior_net is not None:
-            prior = reg_forward(self.prior_net, self.traj, b, tokens)
-        if self.use_mpn:
-            cond = mpn_cond(b, prior)
-            k = self.samples
-            rep = {key: v.repeat(k, 1, 1, 1) for key, v in b.items()}
-            gen = torch.Generator().manual_seed(window_seed(self.seed, self.calls, window))
-            out = sample(
-                self.mpn,
-                cond.repeat(k, 1, 1, 1),
-                tokens.repeat(k, 1, 1),
-                2 * rep["observed"] - 1,
-                rep["mask"],
-                sample_steps(self.steps),
-                gen,
-            )
-            maps = from_signed(out).reshape(k, n, *out.shape[1:])
-            img = maps.mean(0)
-            spread = maps.std(0) if k > 1 else None
-            self.last_spread = spread[:, 0].cpu().numpy() if spread is not None else None
-        else:
-            img = prior
-        mpn_img = torch.where(b["mask"] > 0.5, b["observed"], img)  # what D_PM holds
-        if self.head is not None:
-            p = torch.sigmoid(obstacle_logits(self.head, self.traj, b, tokens))
-            img = head_combine(img, p, b["traj"], self.head_threshold, self.threshold)
-        img = torch.where(b["mask"] > 0.5, b["observed"], img)
-        if self.spread_confidence:
-            conf = (1.0 - 2.0 * spread).clamp(0.0, 1.0)
-            conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
-            return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
-        # The CN judges the map before the head, as it was trained to (D_PM has no head).
-        return self._with_confidence(img, mpn_img, b)
+    def _load_cn(self, use_cn: bool) -> None:
+        """Load the confidence network (``use_cn``) into ``cn``."""
+        if use_cn:
+            self.cn, _ = load_network("cn", self.preset, self.root, 0, self.given)
+
+    def _load_head(self) -> None:
+        """Load the separate obstacle head into ``head`` and its probability threshold."""
+        self.head, rec = self._load("obstacle_head")
+        self.head_threshold = float(rec.get("threshold", 0.5))
+
+    def _with_head(self, img, b, tokens) -> torch.Tensor:
+        """Return ``img`` with the separate obstacle head's decisions, observed cells as
+        given."""
+        p = torch.sigmoid(obstacle_logits(self.head, self.traj, b, tokens))
+        img = head_combine(img, p, b["traj"], self.head_threshold, self.threshold)
+        return torch.where(b["mask"] > 0.5, b["observed"], img)
 
     def _with_confidence(self, img, judged, b) -> tuple[np.ndarray, np.ndarray | None]:
         """Return ``img`` and the CN's confidence in ``judged`` (the map before obstacle
@@ -567,18 +442,147 @@ class FourCNet(_Learned):
         conf = torch.where(b["mask"] > 0.5, torch.ones_like(conf), conf)
         return img[:, 0].cpu().numpy(), conf[:, 0].cpu().numpy()
 
-    def _map_net_model(self, obs, mask, traj):
-        """One pass of the map network: its map, the obstacle decisions of its second output
-        (`head_combine`, as the separate head's) and the CN's confidence in its map."""
+
+class MapNetFourCNet(FourCNet):
+    """The shipped 4CNet (``4cnet``, ``4cnet-nocn``): one pass of the map network
+    ``map_stem`` gives the map and the obstacle logits; its own probability threshold (the
+    sidecar's ``head_threshold``) turns them into obstacle decisions (`head_combine`), and
+    the CN judges its map. Deterministic, so it shares the row cache of `_Learned`.
+
+    ``obstacle_decisions=False`` returns the network's own map (what the CN is trained to
+    judge: ``fourcnet data predicted --map-stem``, and what its thresholds are fitted on).
+    """
+
+    deterministic = True
+
+    def __init__(
+        self,
+        name: str = "4cnet",
+        preset: str = DEFAULT_PRESET,
+        resolution: float | None = None,
+        seed: int = 0,
+        use_cn: bool = True,
+        map_stem: str = "map_net_ft",
+        obstacle_decisions: bool = True,
+        root: Path | None = None,
+        given: Given | None = None,
+        device: str = "cpu",
+    ) -> None:
+        super().__init__(name, preset, resolution, seed, device, root, given)
+        self.map_stem = map_stem
+        self.map_net, rec = self._load(map_stem)
+        self.threshold = float(rec.get("threshold", 0.8))
+        self.head_threshold = float(rec.get("head_threshold", 0.5))
+        self.obstacle_decisions = obstacle_decisions
+        self._load_cn(use_cn)
+        self._to_device(self.traj, self.map_net, self.cn)
+
+    def _model(self, obs, mask, traj, window):
         b = _tensors(obs, mask, traj, self.device)
         _, tokens = self._encode(b["traj"])
         own, logits = map_forward(self.map_net, self.traj, b, tokens)
         img = own
-        if self.use_head:
+        if self.obstacle_decisions:
             img = head_combine(own, torch.sigmoid(logits), b["traj"], self.head_threshold,
                                self.threshold)
             img = torch.where(b["mask"] > 0.5, b["observed"], img)
         return self._with_confidence(img, own, b)
+
+
+class MPNFourCNet(FourCNet):
+    """4CNet with the consistency MPN (``4cnet-cm``: ``stem`` mpn, which refines the
+    unet-reg prior; ``4cnet-paper``: mpn_paper, the paper's recipe without a prior).
+
+    ``samples`` samples of ``steps`` steps each (None: the sidecar's ``samples_default`` and
+    ``steps_default``) are drawn batched and the map is their mean; the noise of each call
+    and model window comes from `window_seed`. ``obstacle_head`` adds the separate obstacle
+    head's decisions; the CN judges the MPN's map (D_PM has no head). Without a head and a
+    CN it is the MPN's own map: what D_PM holds.
+    """
+
+    def __init__(
+        self,
+        name: str = "4cnet-cm",
+        preset: str = DEFAULT_PRESET,
+        resolution: float | None = None,
+        seed: int = 0,
+        use_cn: bool = True,
+        stem: str = "mpn",
+        obstacle_head: bool = True,
+        steps: int | None = None,
+        samples: int | None = None,
+        root: Path | None = None,
+        given: Given | None = None,
+        device: str = "cpu",
+    ) -> None:
+        super().__init__(name, preset, resolution, seed, device, root, given)
+        self.stem = stem
+        self.mpn, rec = self._load(stem)
+        self.prior_net = self._load("unet_reg")[0] if rec["config"].get("prior") else None
+        self.steps = int(steps or rec.get("steps_default", 1))
+        self.samples = int(samples or rec.get("samples_default", 1))
+        self.threshold = float(rec.get("threshold", 0.8))
+        self._load_cn(use_cn)
+        if obstacle_head:
+            self._load_head()
+        self._to_device(self.traj, self.mpn, self.prior_net, self.cn, self.head)
+
+    def _model(self, obs, mask, traj, window):
+        b = _tensors(obs, mask, traj, self.device)
+        n = len(obs)
+        _, tokens = self._encode(b["traj"])  # the prior, the MPN and the head share it
+        prior = None
+        if self.prior_net is not None:
+            prior = reg_forward(self.prior_net, self.traj, b, tokens)
+        cond = mpn_cond(b, prior)
+        k = self.samples
+        rep = {key: v.repeat(k, 1, 1, 1) for key, v in b.items()}
+        gen = torch.Generator().manual_seed(window_seed(self.seed, self.calls, window))
+        out = sample(
+            self.mpn,
+            cond.repeat(k, 1, 1, 1),
+            tokens.repeat(k, 1, 1),
+            2 * rep["observed"] - 1,
+            rep["mask"],
+            sample_steps(self.steps),
+            gen,
+        )
+        img = from_signed(out).reshape(k, n, *out.shape[1:]).mean(0)
+        judged = torch.where(b["mask"] > 0.5, b["observed"], img)  # what D_PM holds
+        img = judged if self.head is None else self._with_head(img, b, tokens)
+        return self._with_confidence(img, judged, b)
+
+
+class SeparateHeadFourCNet(FourCNet):
+    """4CNet on unet-reg's map with the separate obstacle head's decisions and the CN
+    (``4cnet-sep``: the prior that `MPNFourCNet`'s mpn refines, without the MPN).
+    Deterministic, so it shares the row cache of `_Learned`."""
+
+    deterministic = True
+
+    def __init__(
+        self,
+        name: str = "4cnet-sep",
+        preset: str = DEFAULT_PRESET,
+        resolution: float | None = None,
+        seed: int = 0,
+        use_cn: bool = True,
+        root: Path | None = None,
+        given: Given | None = None,
+        device: str = "cpu",
+    ) -> None:
+        super().__init__(name, preset, resolution, seed, device, root, given)
+        self.prior_net, rec = self._load("unet_reg")
+        self.threshold = float(rec.get("threshold", 0.8))
+        self._load_cn(use_cn)
+        self._load_head()
+        self._to_device(self.traj, self.prior_net, self.cn, self.head)
+
+    def _model(self, obs, mask, traj, window):
+        b = _tensors(obs, mask, traj, self.device)
+        _, tokens = self._encode(b["traj"])
+        prior = reg_forward(self.prior_net, self.traj, b, tokens)  # observed cells as given
+        return self._with_confidence(self._with_head(prior, b, tokens), prior, b)
 
 
 class AEMPredictor(_Learned):
@@ -605,12 +609,13 @@ class AEMPredictor(_Learned):
         preset: str = DEFAULT_PRESET,
         resolution: float | None = None,
         seed: int = 0,
-        root: Path = WEIGHTS_DIR,
+        root: Path | None = None,
         given: Given | None = None,
         device: str = "cpu",
     ) -> None:
         super().__init__(preset, resolution, seed, device)
         self.name = "taem" if trajectory else "aem"
+        root = weights_dir(root)
         self.traj, _ = load_traj_encoder(self.preset, root, given)
         self.net, rec = load_network(self.name, self.preset, root, 0, given)
         self.window = self.preset.aem.window

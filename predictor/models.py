@@ -45,33 +45,6 @@ class EncoderConfig:
 
 
 @dataclass(frozen=True)
-class SpatialEncoderConfig(EncoderConfig):
-    """A CMTP encoder whose embedding keeps the layout: a per-location projection head over
-    the last feature map, flattened and L2-normalised (``embed_dim`` is then unused). The
-    cosine similarity of Eq. 7 becomes a sum over map locations of how well the trajectory's
-    features there fit the map's, which is what a trajectory knows about a map (where the
-    robot could drive). Used by ``traj_encoder_spatial`` (4cnet-traj)."""
-
-    spatial_dim: int = 16
-    """Channels per location of the projected embedding (embedding size = spatial_dim x
-    locations of the last feature map)."""
-
-    def build(self, in_channels: int = 1) -> Encoder:
-        """Return the encoder network."""
-        from predictor.nn.resnet import Encoder
-
-        return Encoder(
-            in_channels,
-            self.depth,
-            self.width,
-            self.embed_dim,
-            self.dropout,
-            self.stem_stride,
-            spatial_dim=self.spatial_dim,
-        )
-
-
-@dataclass(frozen=True)
 class MPNConfig:
     """The map prediction network: conditional U-Net wrapped as a consistency model."""
 
@@ -132,41 +105,14 @@ class RegConfig:
 @dataclass(frozen=True)
 class MapNetConfig(RegConfig):
     """4cnet's map network: unet-reg's U-Net with two outputs, the map's logits and the
-    obstacle logits, trained together (one forward pass gives both; the separate prior and
-    obstacle head of ``4cnet-cm`` take two)."""
+    obstacle logits, trained together (one forward pass gives both; unet-reg and the separate
+    obstacle head take two)."""
 
     def build(self, token_dim: int) -> UNet:
         """Return the U-Net (input: observed image + mask; output: map and obstacle logits)."""
         from predictor.nn.unet import UNet
 
         return UNet(2, 2, self.channels, self.attn_levels, token_dim, "cross", self.norm, False)
-
-
-@dataclass(frozen=True)
-class MapNetTrajConfig(MapNetConfig):
-    """4cnet-traj's map network: the map network whose cross-attention knows where things
-    are. Queries (map pixels) and keys (the spatial trajectory encoder's tokens) both get 2-D
-    sinusoidal encodings of their position in the window, so a pixel can attend to the tokens
-    of its own neighbourhood; without them attention over tokens is blind to position."""
-
-    pos_frequencies: int = 4
-    """Sinusoid frequencies per axis of the position encodings (0 = none, as map_net)."""
-
-    def build(self, token_dim: int) -> UNet:
-        """Return the U-Net (input: observed image + mask; output: map and obstacle logits)."""
-        from predictor.nn.unet import UNet
-
-        return UNet(
-            2,
-            2,
-            self.channels,
-            self.attn_levels,
-            token_dim,
-            "cross",
-            self.norm,
-            False,
-            pos_frequencies=self.pos_frequencies,
-        )
 
 
 @dataclass(frozen=True)

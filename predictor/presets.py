@@ -23,10 +23,8 @@ from predictor.models import (
     CNConfig,
     EncoderConfig,
     MapNetConfig,
-    MapNetTrajConfig,
     MPNConfig,
     RegConfig,
-    SpatialEncoderConfig,
     config_dict,
 )
 from testbed.core.config import ConfigError
@@ -38,11 +36,9 @@ PresetName = Literal["small", "paper"]
 # Weights stems -> the `fourcnet train` arguments that make them (the fix a load error names).
 WEIGHTS: dict[str, str] = {
     "traj_encoder": "cmtp",
-    "traj_encoder_spatial": "cmtp --encoder spatial",
     "unet_reg": "reg",
     "obstacle_head": "obstacle",
     "map_net": "map",
-    "map_net_traj": "map --encoder spatial",
     "map_net_ft": "map --finetune",
     "mpn": "mpn --variant 4cnet",
     "mpn_paper": "mpn --variant paper",
@@ -51,14 +47,8 @@ WEIGHTS: dict[str, str] = {
     "taem": "taem",
 }
 
-# The trajectory encoder each weights stem is conditioned on (trained with, and loaded beside):
-# the spatial CMTP encoder for 4cnet-traj's map network, the pooled one everywhere else.
-TRAJ_ENCODER: dict[str, str] = {"map_net_traj": "traj_encoder_spatial"}
-
-
-def traj_encoder_of(stem: str) -> str:
-    """Return the trajectory encoder stem that weights ``stem`` attend to."""
-    return TRAJ_ENCODER.get(stem, "traj_encoder")
+TRAJ_ENCODER = "traj_encoder"
+"""Weights stem of the CMTP trajectory encoder every trajectory-conditioned network reads."""
 
 
 # Config fields the ablation flags of `fourcnet train` vary (--channels, --cond, --cn-depth):
@@ -124,12 +114,10 @@ class Preset:
         """
         configs = {
             "traj_encoder": self.encoder,
-            "traj_encoder_spatial": SpatialEncoderConfig(**dataclasses.asdict(self.encoder)),
             "unet_reg": self.reg,
             "obstacle_head": self.reg,  # unet-reg's U-Net, fine-tuned with BCE + Dice
-            "map_net": MapNetConfig(**dataclasses.asdict(self.reg)),  # 4cnet: map + obstacles
-            "map_net_traj": MapNetTrajConfig(**dataclasses.asdict(self.reg)),  # 4cnet-traj
-            "map_net_ft": MapNetConfig(**dataclasses.asdict(self.reg)),  # 4cnet-ft
+            "map_net": MapNetConfig(**dataclasses.asdict(self.reg)),  # map + obstacle logits
+            "map_net_ft": MapNetConfig(**dataclasses.asdict(self.reg)),  # 4cnet's (fine-tuned)
             "mpn": dataclasses.replace(self.mpn, prior=True, residual=True),
             "mpn_paper": dataclasses.replace(self.mpn, prior=False, residual=False),
             "cn": self.cn,

@@ -42,11 +42,17 @@ import torch.nn.functional as F
 from predictor.base import Prediction, check_batch
 from predictor.baselines.inpaint import FREE_FILL
 from predictor.fsim import as_tensor
+from testbed.core.resources import weights_dir
 
 PAPER_DATABASE_SIZE = 5000  # maps, as in the paper and its ref. [20]
-DEFAULT_DATABASE = Path(__file__).resolve().parents[2] / "assets" / "weights" / "db_small.npz"
+DATABASE_FILE = "db_small.npz"  # in the weights folder (`default_database`)
 FORMAT_VERSION = 1  # of the .npz written by DatabasePredictor.save
 MIN_OVERLAP = 0.5  # a shift must keep this share of the unshifted observed weight
+
+
+def default_database(root: str | Path | None = None) -> Path:
+    """Return the DB database file of weights folder ``root`` (None: `weights_dir`)."""
+    return weights_dir(root) / DATABASE_FILE
 
 
 def dihedral(a: np.ndarray, d: int) -> np.ndarray:
@@ -175,12 +181,13 @@ class DatabasePredictor:
     def build(
         cls,
         maps: np.ndarray,
-        path: str | Path = DEFAULT_DATABASE,
+        path: str | Path | None = None,
         size: int = PAPER_DATABASE_SIZE,
         rng: np.random.Generator | None = None,
         **options: float,
     ) -> DatabasePredictor:
-        """Return a database of ``size`` maps drawn without replacement, saved to ``path``.
+        """Return a database of ``size`` maps drawn without replacement, saved to ``path``
+        (None: `default_database`).
 
         All maps are kept when there are at most ``size``; drawing fewer needs ``rng``.
         """
@@ -190,7 +197,7 @@ class DatabasePredictor:
                 raise ValueError(f"DatabasePredictor.build: pass rng to draw {size} of {len(maps)}")
             maps = maps[np.sort(rng.choice(len(maps), size, replace=False))]
         db = cls(maps, **options)  # type: ignore[arg-type]
-        db.save(path)
+        db.save(default_database() if path is None else path)
         return db
 
     def save(self, path: str | Path) -> Path:

@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, get_args
 
 from tyro.conf import Positional
 
@@ -51,6 +52,14 @@ class GenerateArgs:
     """Allow replacing a dataset in --out made with another seed, preset or count."""
 
 
+MPNStem = Literal["mpn", "mpn_paper"]
+"""The consistency MPNs whose own map ``data predicted --mpn-stem`` stores."""
+MapStem = Literal["map_net", "map_net_ft"]
+"""The map networks whose own map ``data predicted --map-stem`` stores."""
+MPN_STEMS: tuple[str, ...] = get_args(MPNStem)
+MAP_STEMS: tuple[str, ...] = get_args(MapStem)
+
+
 @dataclass(frozen=True)
 class PredictedArgs:
     """The flags of ``fourcnet data predicted``."""
@@ -59,8 +68,16 @@ class PredictedArgs:
     """Source dataset directory (D_MT)."""
     out: Path
     """D_PM directory."""
-    predictor: str = "4cnet-mpn"
-    """Registered predictor name (not oracle)."""
+    predictor: str | None = None
+    """Store this registered predictor's maps (not an oracle's); None: a network's own map
+    (--mpn-stem or --map-stem)."""
+    mpn_stem: MPNStem | None = None
+    """Store this consistency MPN's own map (no obstacle head, no CN): what the paper's CN
+    is trained on. None with neither --predictor nor --map-stem: mpn."""
+    map_stem: MapStem | None = None
+    """Store this map network's own map (no obstacle decisions, no CN)."""
+    weights_dir: Path | None = None
+    """Folder of learned weights (None: $FOURCNET_WEIGHTS, else the shipped weights)."""
     seed: int = 0
     """Sampling seed of the predictor."""
     progress: bool = True
@@ -180,22 +197,61 @@ def info_cmd(ns: InfoArgs) -> int:
     return 0
 
 
-def predicted_cmd(ns: PredictedArgs) -> int:
-    """Return 0 after writing D_PM: ``--predictor``'s map for every sample of ``--data``."""
+def _check_source(ns: PredictedArgs) -> None:
+    """Raise ConfigError naming the flag when the predictor flags do not name one predictor
+    that runs without the world's ground truth."""
     from predictor import registry
+
+    given = [f for f, v in (("--predictor", ns.predictor), ("--mpn-stem", ns.mpn_stem),
+                            ("--map-stem", ns.map_stem)) if v is not None]
+    if len(given) > 1:
+        raise ConfigError(f"{' and '.join(given)}: give one of them")
+    if ns.predictor is not None and ns.predictor not in registry.names():
+        raise ConfigError(f"--predictor: {registry.PREDICTORS.unknown(ns.predictor)}")
+    if ns.predictor is not None and registry.needs_world(ns.predictor):
+        names = [n for n in registry.names() if not registry.needs_world(n)]
+        raise ConfigError(f"--predictor {ns.predictor!r} reads the world's ground truth "
+                          f"(trials only); choose one of {', '.join(names)}")
+    if ns.mpn_stem is not None and ns.mpn_stem not in MPN_STEMS:
+        raise ConfigError(f"--mpn-stem {ns.mpn_stem!r}; choose one of {', '.join(MPN_STEMS)}")
+    if ns.map_stem is not None and ns.map_stem not in MAP_STEMS:
+        raise ConfigError(f"--map-stem {ns.map_stem!r}; choose one of {', '.join(MAP_STEMS)}")
+
+
+def _predictor_of(ns: PredictedArgs, resolution: float):
+    """Return the predictor whose maps D_PM stores (`_check_source` passed): ``--predictor``,
+    or a network's own map (``--mpn-stem``, ``--map-stem``; without any of the three, the MPN
+    mpn's)."""
+    from predictor import registry
+
+    if ns.predictor is not None:
+        return registry.make(ns.predictor, None, resolution=resolution, seed=ns.seed,
+                             weights=ns.weights_dir)
+    from predictor.learned import MapNetFourCNet, MPNFourCNet
+
+    if ns.map_stem is not None:
+        return MapNetFourCNet(ns.map_stem, resolution=resolution, seed=ns.seed, use_cn=False,
+                              map_stem=ns.map_stem, obstacle_decisions=False,
+                              root=ns.weights_dir)
+    stem = ns.mpn_stem or "mpn"
+    return MPNFourCNet(stem, resolution=resolution, seed=ns.seed, use_cn=False, stem=stem,
+                       obstacle_head=False, root=ns.weights_dir)
+
+
+def predicted_cmd(ns: PredictedArgs) -> int:
+    """Return 0 after writing D_PM: the chosen predictor's map for every sample of
+    ``--data``."""
     from predictor.data.predicted import generate_predicted
     from predictor.data.store import MANIFEST, DatasetError, MapDataset
     from testbed.core.runio import ensure_dir, sha256_file
 
-    if ns.predictor not in registry.names() or ns.predictor in registry.NEEDS_WORLD:
-        names = [n for n in registry.names() if n not in registry.NEEDS_WORLD]
-        raise ConfigError(f"--predictor {ns.predictor!r}; choose one of {', '.join(names)}")
+    _check_source(ns)
     ds = MapDataset(ns.data, "all")
     out = Path(ns.out)
     if out.resolve() == ds.path.resolve():
         raise ConfigError(f"--out {out} is the source dataset --data; choose another directory")
     res = ds.preset.world_size / ds.preset.cells
-    pred = registry.make(ns.predictor, None, resolution=res, seed=ns.seed)
+    pred = _predictor_of(ns, res)
     name = str(getattr(pred, "name", type(pred).__name__))
     try:
         old = json.loads((out / MANIFEST).read_text())
@@ -211,7 +267,7 @@ def predicted_cmd(ns: PredictedArgs) -> int:
             )
     ensure_dir(out, "--out")
     manifest = generate_predicted(ds, pred, out, progress=ns.progress)
-    print(f"wrote {ns.out}: {manifest['counts']['total']} predicted maps by {ns.predictor}")
+    print(f"wrote {ns.out}: {manifest['counts']['total']} predicted maps by {name}")
     return 0
 
 

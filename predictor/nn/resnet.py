@@ -117,9 +117,7 @@ class ResNet(nn.Module):
 
 
 class Encoder(nn.Module):
-    """ResNet + global pooling + two-layer projection head (CMTP encoders, Eq. 7); with
-    ``spatial_dim`` > 0 the head is per location (1x1 convolutions) and the embedding is the
-    flattened projected feature map (`predictor.models.SpatialEncoderConfig`).
+    """ResNet + global pooling + two-layer projection head (CMTP encoders, Eq. 7).
 
     ``forward`` returns ``(embedding [B, D] L2-normalised, tokens [B, h*w, C])``; the tokens
     (the last feature map, flattened) are what the MPN's cross-attention attends to.
@@ -133,32 +131,21 @@ class Encoder(nn.Module):
         embed_dim: int,
         dropout: float = 0.3,
         stem_stride: int = 1,
-        spatial_dim: int = 0,
     ) -> None:
         super().__init__()
         self.trunk = ResNet(in_channels, depth, width, stem_stride)
         c = self.trunk.out_channels
-        self.spatial = spatial_dim > 0
-        if self.spatial:
-            # Per-location head (1x1 convolutions): the embedding keeps the layout.
-            self.head = nn.Sequential(
-                nn.Conv2d(c, c, 1),
-                nn.ReLU(inplace=True),
-                nn.Dropout(dropout),
-                nn.Conv2d(c, spatial_dim, 1),
-            )
-        else:
-            self.head = nn.Sequential(
-                nn.Linear(c, c),
-                nn.ReLU(inplace=True),
-                nn.Dropout(dropout),
-                nn.Linear(c, embed_dim),
-            )
+        self.head = nn.Sequential(
+            nn.Linear(c, c),
+            nn.ReLU(inplace=True),
+            nn.Dropout(dropout),
+            nn.Linear(c, embed_dim),
+        )
         self.token_dim = c
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Return the normalised embedding and the spatial tokens."""
         f = self.trunk(x)
         tokens = f.flatten(2).transpose(1, 2)
-        z = self.head(f).flatten(1) if self.spatial else self.head(f.mean(dim=(2, 3)))
+        z = self.head(f.mean(dim=(2, 3)))
         return nn.functional.normalize(z, dim=-1), tokens

@@ -61,30 +61,10 @@ class ConvBlock(nn.Module):
         return torch.relu(h)
 
 
-def position_encoding(h: int, w: int, frequencies: int, device=None) -> torch.Tensor:
-    """Return ``[h * w, 4 * frequencies]`` sinusoids of each cell centre's position in the
-    window (row-major, coordinates in [0, 1], frequencies pi * 2^k): a token grid and a
-    pixel grid of any resolution get the same code for the same place."""
-    ys = (torch.arange(h, device=device, dtype=torch.float32) + 0.5) / h
-    xs = (torch.arange(w, device=device, dtype=torch.float32) + 0.5) / w
-    f = math.pi * 2.0 ** torch.arange(frequencies, device=device, dtype=torch.float32)
-    yy, xx = torch.meshgrid(ys, xs, indexing="ij")
-    y = yy.reshape(-1, 1) * f
-    x = xx.reshape(-1, 1) * f
-    return torch.cat([torch.sin(y), torch.cos(y), torch.sin(x), torch.cos(x)], dim=1)
-
-
 class CrossAttention(nn.Module):
-    """Pixels attend to trajectory tokens: queries from the map, keys/values from tokens.
+    """Pixels attend to trajectory tokens: queries from the map, keys/values from tokens."""
 
-    With ``pos_frequencies`` > 0 the queries and keys also get a learned projection of
-    `position_encoding` (the tokens must then be a square grid, as a ResNet's feature map
-    of a square window is), so attention can prefer the tokens of the pixel's own place.
-    """
-
-    def __init__(
-        self, channels: int, token_dim: int, heads: int = 4, pos_frequencies: int = 0
-    ) -> None:
+    def __init__(self, channels: int, token_dim: int, heads: int = 4) -> None:
         super().__init__()
         self.norm = nn.GroupNorm(min(8, channels), channels)
         self.heads = heads if channels % heads == 0 else 1
@@ -93,27 +73,12 @@ class CrossAttention(nn.Module):
         self.out = nn.Conv2d(channels, channels, 1)
         nn.init.zeros_(self.out.weight)  # starts as identity: conditioning is learned in
         nn.init.zeros_(self.out.bias)
-        self.pos_frequencies = pos_frequencies
-        if pos_frequencies > 0:
-            self.q_pos = nn.Linear(4 * pos_frequencies, channels)
-            self.k_pos = nn.Linear(4 * pos_frequencies, channels)
 
     def forward(self, x: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
         """Return ``x`` plus attention over ``tokens [B, T, token_dim]``."""
         b, c, h, w = x.shape
         q = self.q(self.norm(x))
         k, v = self.kv(tokens).chunk(2, dim=-1)
-        if self.pos_frequencies > 0:
-            t = tokens.shape[1]
-            side = math.isqrt(t)
-            if side * side != t:
-                raise ValueError(
-                    f"CrossAttention with position encodings needs a square token grid, got "
-                    f"{t} tokens"
-                )
-            f = self.pos_frequencies
-            q = q + self.q_pos(position_encoding(h, w, f, x.device)).T.reshape(1, c, h, w)
-            k = k + self.k_pos(position_encoding(side, side, f, x.device))[None]
         q = q.reshape(b, self.heads, c // self.heads, h * w).transpose(2, 3)
         k = k.reshape(b, -1, self.heads, c // self.heads).transpose(1, 2)
         v = v.reshape(b, -1, self.heads, c // self.heads).transpose(1, 2)
@@ -151,7 +116,6 @@ class UNet(nn.Module):
         sigma_embed: bool = True,
         emb_dim: int = 128,
         heads: int = 4,
-        pos_frequencies: int = 0,
     ) -> None:
         super().__init__()
         if cond not in COND_MODES:
@@ -189,7 +153,7 @@ class UNet(nn.Module):
             nn.init.zeros_(self.out.bias)
         self.attn_levels = tuple(a for a in attn_levels if a < levels)
         make = (
-            (lambda c: CrossAttention(c, token_dim, heads, pos_frequencies))
+            (lambda c: CrossAttention(c, token_dim, heads))
             if cond == "cross"
             else (lambda c: ConcatCond(c, token_dim))
         )

@@ -7,9 +7,10 @@ use the frozen trajectory encoder; ``mpn --variant 4cnet`` also uses unet-reg), 
 validation maps, save once. Each run has its own folder,
 ``runs/out/train/<name>_<preset>__<time>/`` (or ``--run-dir``): checkpoint, loss curves and
 ``weights/``, which starts with copies of the networks it needs from ``--weights-dir``
-(default ``assets/weights``) and receives ``<name>_<preset>.safetensors`` + sidecar. Only
-``--promote`` copies the result into ``--weights-dir``; without it the weights there, the
-shipped ones included, stay byte-identical.
+(default: `testbed.core.resources.weights_dir`) and receives
+``<name>_<preset>.safetensors`` + sidecar. Only ``--promote`` copies the result into
+``--weights-dir``; without it the weights there, the shipped ones included, stay
+byte-identical.
 
 ``--device`` picks CPU or GPU and ``--precision`` the autocast (both ``auto`` by default:
 CUDA when torch sees one; bf16 where the device computes it natively). Under
@@ -35,9 +36,10 @@ from tyro.conf import Positional
 
 from predictor.presets import DEFAULT_PRESET, PresetName, get_preset
 from predictor.train.loop import DeviceName, Precision
-from predictor.train.specs import SPECS, Job, LossName, NetName, NetSpec
-from predictor.weights import WEIGHTS_DIR, WeightsError
+from predictor.train.specs import SPECS, Job, LossName, NetName, NetSpec, mpn_predictor
+from predictor.weights import WeightsError
 from testbed.core.config import ConfigError
+from testbed.core.resources import weights_dir
 from testbed.core.runio import ensure_dir
 
 TRAIN_ROOT = Path("runs/out/train")  # default parent of run folders
@@ -86,14 +88,9 @@ class TrainArgs:
     """mpn ablation: trajectory conditioning (none = no trajectory encoder)."""
     cn_depth: int | None = None
     """cn ablation: conv blocks per side (None: the preset's)."""
-    encoder: Literal["pooled", "spatial"] | None = None
-    """cmtp: which trajectory encoder to train (pooled: traj_encoder, the paper's pooled
-    embedding; spatial: traj_encoder_spatial, a per-location embedding); map: spatial trains
-    4cnet-traj's map_net_traj (position-aware cross-attention to the spatial encoder's
-    tokens, warm-started from map_net). None = pooled."""
     finetune: bool = False
-    """map: fine-tune the shipped map_net (read from the weights folder) into map_net_ft, the
-    weights of predictor 4cnet-ft (e.g. on another world family's maps mixed in)."""
+    """map: fine-tune map_net (read from the weights folder) into map_net_ft, the map network
+    of predictor 4cnet (e.g. on another world family's maps mixed in)."""
     finetune_from: Literal["map_net", "map_net_ft"] = "map_net"
     """map --finetune: the weights the fine-tune starts from (map_net_ft continues the
     shipped fine-tune; the result is map_net_ft either way)."""
@@ -111,8 +108,9 @@ class TrainArgs:
     """Run folder (None: a new runs/out/train/<name>_<preset>__<time>/)."""
     resume: bool = False
     """Continue from the run's checkpoint (without --run-dir: this network's latest run)."""
-    weights_dir: Path = WEIGHTS_DIR
-    """Networks this one needs are read from here; --promote writes the result here."""
+    weights_dir: Path | None = None
+    """Networks this one needs are read from here; --promote writes the result here (None:
+    $FOURCNET_WEIGHTS, else the shipped weights)."""
     promote: bool = False
     """Copy the trained weights into --weights-dir (otherwise they stay in the run folder)."""
     limit: int | None = None
@@ -194,11 +192,7 @@ def check_flags(args: TrainArgs, spec: NetSpec) -> None:
         raise ConfigError(f"--near-weight = {args.near_weight}: give a finite value >= 0")
     if args.near_weight and spec.net != "map":
         raise ConfigError(f"--near-weight applies to map, not {spec.net}")
-    if args.finetune and args.encoder == "spatial":
-        raise ConfigError(
-            "--finetune fine-tunes 4cnet's map_net (pooled encoder); drop --encoder spatial"
-        )
-    for name in ("loss", "channels", "cond", "cn_depth", "encoder"):  # None = not given
+    for name in ("loss", "channels", "cond", "cn_depth"):  # None = not given
         if getattr(args, name) is not None and name not in spec.flags:
             users = [s.net for s in SPECS.values() if name in s.flags]
             raise ConfigError(
@@ -335,7 +329,7 @@ def _train(args: TrainArgs) -> int:
     )
     stem = spec.stem(args)
     name = f"{stem}_{preset.name}"
-    source = Path(args.weights_dir)
+    source = weights_dir(args.weights_dir)
     if args.calibrate_only and not (source / f"{name}.safetensors").is_file():
         raise WeightsError(
             f"--calibrate-only: {source / name}.safetensors not found; train it first"
@@ -546,7 +540,6 @@ def _calibrate_map(job: Job, spec: NetSpec, stem: str, meta: dict, given, held: 
 def _mpn_if_present(job: Job):
     """Return the MPN's own-map predictor from the run's weights folder, or None."""
     from predictor.learned import weights_path
-    from predictor.train.specs import mpn_predictor
 
     if not weights_path("mpn", job.preset.name, job.wdir).is_file():
         return None

@@ -270,11 +270,11 @@ def train_map_net(
     near_weight: float = 0.0,
     val: ArrayData | None = None,
 ):
-    """Train 4cnet's map network (map + obstacle logits, warm-started from unet-reg ``init``;
-    ``stem`` map_net_traj: 4cnet-traj's, warm-started from map_net ``init``)
-    with masked MSE on the map plus `MAP_NET_OBSTACLE_WEIGHT` x (BCE + Dice) on the obstacle
-    logits, both over the unobserved cells, plus ``edge_weight`` x `masked_edge_l1` of the
-    map, plus ``near_weight`` x (BCE + Dice) over the `near_band` (unobserved cells within
+    """Train 4cnet's map network ``stem`` (map + obstacle logits; map_net warm-started from
+    unet-reg ``init``, map_net_ft a copy of the map network ``init``) with masked MSE on the
+    map plus `MAP_NET_OBSTACLE_WEIGHT` x (BCE + Dice) on the obstacle logits, both over the
+    unobserved cells, plus ``edge_weight`` x `masked_edge_l1` of the map, plus
+    ``near_weight`` x (BCE + Dice) over the `near_band` (unobserved cells within
     `NEAR_RADIUS_M` of observed ones: the obstacles that pay in the loop); return
     ``(net, trainer)``."""
     near_cells = NEAR_RADIUS_M * preset.cells / preset.world_size
@@ -301,20 +301,7 @@ def train_map_net(
     return _train_unet(
         "map-net", loss, train_data, preset, traj_enc, cfg, run_dir, init, resume, progress,
         stem=stem,
-        # map_net_ft starts as a plain copy of map_net (warm_start None).
-        warm_start={"map_net": map_net_init, "map_net_traj": map_net_traj_init}.get(stem),
+        # map_net_ft starts as a plain copy of its start (warm_start None).
+        warm_start=map_net_init if stem == "map_net" else None,
         val=val,
     )
-
-
-def map_net_traj_init(net, map_net) -> None:
-    """Warm-start 4cnet-traj's map network from 4cnet's ``map_net``: every weight but the
-    cross-attention's, which stays freshly initialised (its output convolution at zero), so
-    the new network starts as map_net's outputs without its attention to the pooled
-    encoder's tokens, and learns to read the spatial ones."""
-    state = map_net.state_dict()
-    own = net.state_dict()
-    for k, v in state.items():
-        if not k.startswith(("attn_down.", "attn_up.")):
-            own[k].copy_(v)
-    net.load_state_dict(own)

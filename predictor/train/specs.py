@@ -19,17 +19,19 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from predictor.presets import Preset
+from predictor.presets import TRAJ_ENCODER, Preset
 
 if TYPE_CHECKING:
     from torch import nn
 
     from predictor.base import Predictor
     from predictor.learned import Given
-    from predictor.train.cli import TrainArgs
     from predictor.train.data import ArrayData
     from predictor.train.loop import TrainConfig, Trainer
 
+Flags = Any
+"""The parsed flags of ``fourcnet train`` (`predictor.train.cli.TrainArgs`, whose choices are
+this module's names), typed loosely so that this module does not import the CLI."""
 NetName = Literal["cmtp", "reg", "mpn", "cn", "aem", "taem", "obstacle", "map"]
 """The networks ``fourcnet train`` trains (the keys of `SPECS`; a test keeps them equal)."""
 LossName = Literal["lpips-sobel", "mse", "pseudo-huber", "mse-sobel"]
@@ -42,7 +44,7 @@ class Job:
     validation arrays, the run folder, the run's weights folder (its inputs) and the device
     the networks it loads and calibrates run on."""
 
-    args: TrainArgs
+    args: Flags
     preset: Preset
     cfg: TrainConfig
     data: ArrayData
@@ -51,17 +53,15 @@ class Job:
     wdir: Path
     device: str = "cpu"
     stem: str = ""
-    """The weights stem the run writes (it picks the trajectory encoder: `traj_encoder_of`)."""
+    """The weights stem the run writes."""
 
     @cached_property
     def traj(self) -> nn.Module:
         """Return the frozen CMTP trajectory encoder the run's network attends to, from the
         run's weights folder, on the run's device."""
         from predictor.learned import load_traj_encoder
-        from predictor.presets import traj_encoder_of
 
-        enc = traj_encoder_of(self.stem)
-        return load_traj_encoder(self.preset, self.wdir, None, enc)[0].to(self.device)
+        return load_traj_encoder(self.preset, self.wdir)[0].to(self.device)
 
     def load(self, stem: str) -> tuple[nn.Module, dict[str, Any]]:
         """Return ``(network, sidecar)`` of weights ``stem`` from the run's weights folder, the
@@ -96,7 +96,7 @@ class NetSpec:
     """The ``fourcnet train`` name."""
     help: str
     """One line for the help."""
-    stem: Callable[[TrainArgs], str]
+    stem: Callable[[Flags], str]
     """The weights stem the run writes (the MPN's depends on --variant)."""
     needs: dict[str, tuple[str, ...]]
     """Weights stems each of its stems reads: training inputs and calibration predictors."""
@@ -124,24 +124,17 @@ class NetSpec:
 def _fit_cmtp(job: Job) -> Trained:
     from predictor.train import cmtp
 
-    a = job.args
-    stem = _cmtp_stem(a)
-    enc = job.preset.weights_config(stem)
+    enc = job.preset.weights_config(TRAJ_ENCODER)
     net, metrics, tr = cmtp.train(
-        job.data, job.val, job.preset, job.cfg, job.run_dir, a.resume, encoder=enc
+        job.data, job.val, job.preset, job.cfg, job.run_dir, job.args.resume, encoder=enc
     )
     metrics.pop("encoder", None)
     return Trained(net, tr, enc, held_out=metrics)
 
 
-def _cmtp_stem(args: TrainArgs) -> str:
-    return "traj_encoder_spatial" if args.encoder == "spatial" else "traj_encoder"
-
-
-def _map_stem(args: TrainArgs) -> str:
-    if args.finetune:
-        return "map_net_ft"
-    return "map_net_traj" if args.encoder == "spatial" else "map_net"
+def _map_stem(args: Flags) -> str:
+    """Return the map network a run writes: map_net, or map_net_ft with --finetune."""
+    return "map_net_ft" if args.finetune else "map_net"
 
 
 def _fit_reg(job: Job) -> Trained:
@@ -184,14 +177,8 @@ def _fit_map(job: Job) -> Trained:
 
     p, a = job.preset, job.args
     stem = _map_stem(a)
-    start = {"map_net": "unet_reg", "map_net_ft": a.finetune_from}.get(stem, "map_net")
-    if stem == "map_net_traj":  # the pooled encoder's tokens are not the spatial one's
-        from predictor.learned import load_network
-
-        init, _ = load_network("map_net", p, job.wdir, _pooled_token_dim(job))
-        init = init.to(job.device)
-    else:
-        init, _ = job.load(start)
+    start = "unet_reg" if stem == "map_net" else a.finetune_from
+    init, _ = job.load(start)
     net, tr = train_map_net(
         job.data, p, job.traj, job.cfg, job.run_dir, init, a.resume, stem=stem,
         edge_weight=a.edge_weight, near_weight=a.near_weight, val=job.val,
@@ -208,14 +195,7 @@ def _fit_map(job: Job) -> Trained:
     return Trained(net, tr, p.weights_config(stem), meta)
 
 
-def _pooled_token_dim(job: Job) -> int:
-    """Return the token size of the pooled encoder (what map_net's attention was built for)."""
-    from predictor.learned import load_traj_encoder
-
-    return load_traj_encoder(job.preset, job.wdir)[0].token_dim
-
-
-def mpn_config(preset: Preset, args: TrainArgs) -> Any:
+def mpn_config(preset: Preset, args: Flags) -> Any:
     """Return the MPN architecture of ``args``: the variant's, with the ablation flags."""
     cfg = preset.weights_config(_mpn_stem(args))
     if args.channels:
@@ -281,7 +261,7 @@ def _pm_threshold(pm_data: Path) -> float | None:
         return None
 
 
-def _mpn_stem(args: TrainArgs) -> str:
+def _mpn_stem(args: Flags) -> str:
     return "mpn" if args.variant == "4cnet" else "mpn_paper"
 
 
@@ -310,11 +290,11 @@ def _map_predictor(
 ) -> Predictor:
     """4cnet's map network alone (its map, no obstacle decisions, no CN): what the map
     threshold and the obstacle threshold are fitted on."""
-    from predictor.learned import FourCNet
+    from predictor.learned import MapNetFourCNet
 
-    return FourCNet(
-        "4cnet", preset.name, None, seed, use_cn=False, root=root, obstacle_head=False,
-        given=given, use_mpn=False, device=device, map_net=True, map_stem=stem,
+    return MapNetFourCNet(
+        stem, preset.name, None, seed, use_cn=False, map_stem=stem, obstacle_decisions=False,
+        root=root, given=given, device=device,
     )
 
 
@@ -326,21 +306,14 @@ def mpn_predictor(
     stem: str = "mpn",
     device: str = "cpu",
 ) -> Predictor:
-    """Return the MPN's own map as a predictor (no CN, no obstacle head) on ``device``: what
-    D_PM holds, and what the thresholds of the MPN and the head are fitted on."""
-    from predictor.learned import FourCNet
+    """Return the MPN ``stem``'s own map as a predictor (no CN, no obstacle head) on
+    ``device``: what D_PM holds, and what the thresholds of the MPN and the head are fitted
+    on."""
+    from predictor.learned import MPNFourCNet
 
-    name = "4cnet" if stem == "mpn" else "4cnet-paper"
-    return FourCNet(
-        name,
-        preset.name,
-        None,
-        seed,
-        use_cn=False,
-        root=root,
-        obstacle_head=False,
-        given=given,
-        device=device,
+    return MPNFourCNet(
+        stem, preset.name, None, seed, use_cn=False, stem=stem, obstacle_head=False, root=root,
+        given=given, device=device,
     )
 
 
@@ -356,13 +329,12 @@ SPECS: dict[str, NetSpec] = {
         NetSpec(
             "cmtp",
             "the CMTP trajectory encoder (first: every other network uses it)",
-            _cmtp_stem,
-            {"traj_encoder": (), "traj_encoder_spatial": ()},
+            lambda a: TRAJ_ENCODER,
+            {TRAJ_ENCODER: ()},
             3000,
             64,
             3e-4,
             _fit_cmtp,
-            flags=("encoder",),
         ),
         NetSpec(
             "reg",
@@ -444,16 +416,13 @@ SPECS: dict[str, NetSpec] = {
             _map_stem,
             {
                 "map_net": ("traj_encoder", "unet_reg"),
-                # 4cnet-traj: warm-started from map_net, attends to the spatial encoder.
-                "map_net_traj": ("traj_encoder", "traj_encoder_spatial", "map_net"),
-                # 4cnet-ft: map_net fine-tuned (--finetune), e.g. on other world families.
+                # --finetune: map_net (or --finetune-from) fine-tuned, e.g. on other families.
                 "map_net_ft": ("traj_encoder", "map_net"),
             },
             6000,
             32,
             3e-4,
             _fit_map,
-            flags=("encoder",),
             calibration="map",
             calibrator=_map_predictor,
         ),
