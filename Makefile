@@ -18,7 +18,9 @@ test: $(STAMP)
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml Makefile requirements-nodeps.txt
+PLUGIN := examples/plugin
+
+$(STAMP): pyproject.toml setup.py Makefile requirements-nodeps.txt $(wildcard $(PLUGIN)/pyproject.toml)
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet '$(TORCH)'
@@ -26,6 +28,10 @@ $(STAMP): pyproject.toml Makefile requirements-nodeps.txt
 	# These two depend on torch/torchvision: --no-deps keeps the CPU torch and skips
 	# torchvision (neither package is imported directly; see predictor/perceptual.py).
 	$(PY) -m pip install --quiet --no-deps -r requirements-nodeps.txt
+	# The example plugin package: the tests run its predictor and planner through the
+	# entry points, as any pip-installed plugin.
+	if [ -d $(PLUGIN) ]; then \
+		$(PY) -m pip install --quiet --no-deps --no-build-isolation -e $(PLUGIN); fi
 	touch $@
 
 clean:
@@ -36,9 +42,9 @@ clean:
 weights: $(STAMP)
 	$(VENV)/bin/fourcnet data generate --preset small --out data/small
 	$(VENV)/bin/fourcnet train cmtp --minutes 6 --promote
-	# unet-reg had its hour in session 23. The shipped obstacle head and map networks (below)
-	# started from the 12-minute unet-reg before it (assets/weights/unet_reg_small.* at commit
-	# 2982f5b); a head started from the hour's overfits (docs/training.md, session 23).
+	# unet-reg trains for an hour. The shipped obstacle head and map networks (below) were
+	# trained from the 12-minute unet-reg (assets/weights/unet_reg_small.* at commit 2982f5b):
+	# a head trained from the hour's overfits (docs/training.md).
 	$(VENV)/bin/fourcnet train reg --minutes 60 --steps 1000000 --promote
 	$(VENV)/bin/fourcnet train mpn --variant 4cnet --minutes 120 --steps 1000000 --promote
 	$(VENV)/bin/fourcnet train obstacle --minutes 15 --promote

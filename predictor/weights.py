@@ -18,10 +18,15 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from testbed.core.config import UserError
+from testbed.core.resources import WEIGHTS_ENV as WEIGHTS_ENV
+from testbed.core.resources import shipped_weights_dir
+from testbed.core.resources import weights_dir as weights_dir
 from testbed.core.runio import give_default_mode, write_json_atomic
 from testbed.core.runio import sha256_file as sha256
 
-WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "assets" / "weights"
+WEIGHTS_DIR = shipped_weights_dir()
+"""The shipped weights (package data); `weights_dir` gives the folder in use (a flag or
+``$FOURCNET_WEIGHTS`` override it)."""
 
 
 class WeightsError(UserError, RuntimeError):

@@ -1,47 +1,30 @@
-"""World presets: named TOML files of TrialConfig fields under ``runs/worlds/``.
+"""Trial configs from user input over a world preset.
 
-A preset (``sparse``, ...) is a TOML table of the same fields as a trial config (usually
-``[terrain]`` and ``[terrain.obstacles]``). `trial_config` merges the preset named by the
-``world`` key beneath the caller's values, so explicit fields always win, and records the
-preset's name in ``TrialConfig.world``. Every entry point that builds a trial from user input
-(the CLI, study files) goes through `trial_config`.
+A preset (``sparse``, ...; `testbed.world.presets`) is a TOML table of the same fields as a
+trial config (usually ``[terrain]`` and ``[terrain.obstacles]``). `trial_config` merges the
+preset named by the ``world`` key beneath the caller's values, so explicit fields always win,
+and records the preset's name in ``TrialConfig.world``. Every entry point that builds a trial
+from user input (the CLI, study files) goes through `trial_config`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
-from testbed.core.config import ConfigError, from_dict, load_toml, merge
+from testbed.app.trial import TrialConfig
+from testbed.core.config import ConfigError, from_dict, merge
+from testbed.world.presets import WORLDS_DIR, load_world, world_names
+from testbed.world.terrain import TerrainConfig
+from testbed.world.terrain_file import check_file_matches, load_terrain_file
 
-WORLDS_DIR = Path(__file__).resolve().parents[2] / "runs" / "worlds"
+__all__ = ["DEFAULT_WORLD", "WORLDS_DIR", "load_world", "trial_config", "world_names"]
+
 DEFAULT_WORLD = "sparse"
 
 
-def world_names() -> tuple[str, ...]:
-    """Return the names of the world presets in `WORLDS_DIR`, sorted."""
-    return tuple(sorted(p.stem for p in WORLDS_DIR.glob("*.toml")))
-
-
-def load_world(name: str) -> dict[str, Any]:
-    """Return the nested TrialConfig overrides of world preset `name`."""
-    path = WORLDS_DIR / f"{name}.toml"
-    if not path.is_file():
-        raise ConfigError(
-            f"TrialConfig.world = {name!r}: no preset {path}; choose one of "
-            f"{', '.join(world_names())}"
-        )
-    data = load_toml(path, "world preset")
-    if "world" in data:
-        raise ConfigError(f"world preset {path} must not set 'world' itself")
-    return data
-
-
-def trial_config(data: Mapping[str, Any] | None = None) -> Any:
+def trial_config(data: Mapping[str, Any] | None = None) -> TrialConfig:
     """Return the TrialConfig of `data` (nested fields) over its world preset's fields."""
-    from testbed.app.trial import TrialConfig
-
     data = dict(data or {})
     name = data.get("world", DEFAULT_WORLD)
     if not isinstance(name, str):
@@ -60,9 +43,6 @@ def _with_file_fields(resolved: dict[str, Any], given: Mapping[str, Any]) -> dic
     terrain = resolved.get("terrain")
     if not isinstance(terrain, Mapping) or terrain.get("file") is None:
         return resolved
-    from testbed.world.terrain import TerrainConfig
-    from testbed.world.terrain_file import check_file_matches, load_terrain_file
-
     cfg = from_dict(TerrainConfig, terrain, prefix="TrialConfig.terrain.")
     assert cfg.file is not None
     tf = load_terrain_file(cfg.file, cfg.resolution, cfg.z_max)

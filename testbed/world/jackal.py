@@ -1,21 +1,24 @@
 """The Clearpath Jackal as a dm-control composer entity with a differential-drive interface.
 
-The robot file `assets/jackal/jackal.xml` is menagerie-style (robot only, its own free joint
-so `scene.xml` simulates it alone). `Jackal` loads it as a ``composer.Entity``: the free joint
-and the keyframe are dropped (an arena attaches the robot with a free joint on its attachment
-frame, as dm-control requires), and the wheels, geoms and LiDAR site are exposed as MJCF
-elements for ``physics.bind``. Every name is namespaced by the entity (``robot0/lidar``).
+The robot file ``jackal/jackal.xml`` of the package data (`testbed.core.resources`) is
+menagerie-style (robot only, its own free joint so ``scene.xml`` simulates it alone).
+`Jackal` loads it as a ``composer.Entity``: the free joint and the keyframe are dropped (an
+arena attaches the robot with a free joint on its attachment frame, as dm-control requires),
+and the wheels, geoms and LiDAR site are exposed as MJCF elements for ``physics.bind``. Every
+name is namespaced by the entity (``robot0/lidar``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from dm_control import composer, mjcf
 
-ASSET_DIR = Path(__file__).resolve().parents[2] / "assets" / "jackal"
+from testbed.core.config import check_range
+from testbed.core.resources import assets_dir
+
+ASSET_DIR = assets_dir() / "jackal"
 JACKAL_XML = ASSET_DIR / "jackal.xml"
 
 WHEEL_RADIUS = 0.098  # m, Clearpath Jackal datasheet
@@ -36,8 +39,6 @@ class DriveConfig:
     tests/testbed/test_drive.py."""
 
     def __post_init__(self) -> None:
-        from testbed.core.config import check_range
-
         check_range(type(self).__name__, "track_scale", self.track_scale, 0.5, 5.0)
 
 
