@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from testbed.core import runio
 from testbed.core.config import UserError
 from testbed.core.runio import sha256_file
 
@@ -111,10 +112,9 @@ def combined_sha256(files: Mapping[str, str]) -> str:
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write `obj` as JSON to `path` through a temporary file and a rename."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    """Write `obj` as a manifest or shard record: JSON with one-space indents, atomically
+    (`testbed.core.runio.write_json_atomic`)."""
+    runio.write_json_atomic(path, obj, indent=1)
 
 
 def shard_table(fields: Iterable[Field], records: Iterable[Mapping[str, Any]], out: Path) -> dict:

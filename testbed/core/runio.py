@@ -1,4 +1,4 @@
-"""Run folders: staged and atomic, locked, never clobbered; atomic JSON; append-only metrics.
+"""Run folders: staged and atomic, locked, never clobbered; atomic files; append-only metrics.
 
 A trial writes ``runs/out/<study>/<trial-id>/``: ``config.json``, ``metrics.jsonl`` as it goes,
 ``recording.rrd`` (when recording) and ``summary.json`` last. Everything is written into a
@@ -12,6 +12,12 @@ end (a killed rerun leaves it intact). A writer holds
 so a second writer of the same trial is refused instead of racing it (the file is removed when
 the writer is done); staging folders left by killed writers are deleted by the next writer
 that takes the lock.
+
+Every file that must never be seen half-written (summaries, sidecars, manifests, study
+reports) goes through `write_bytes_atomic` or its text and JSON forms: a temporary file in the
+same folder, flushed and fsynced once, given the default file mode, then renamed over the
+target. This module does not import numpy (study workers import it before their thread
+limits are set); it converts numpy values only when numpy is loaded.
 """
 
 from __future__ import annotations
@@ -27,11 +33,10 @@ import os
 import re
 import secrets
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 from typing import IO, Any
-
-import numpy as np
 
 from testbed.core.config import UserError
 
@@ -51,10 +56,9 @@ def _jsonable(x: Any) -> Any:
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, list | tuple):
         return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
+    np = sys.modules.get("numpy")  # a numpy value exists only once numpy is imported
+    if np is not None and isinstance(x, np.ndarray | np.generic):
         return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return _jsonable(x.item())
     if isinstance(x, float) and not math.isfinite(x):
         return None  # JSON has no NaN/inf; null means "not defined" (e.g. VTS with no path)
     if isinstance(x, Path):
@@ -95,18 +99,20 @@ def give_default_mode(path: Path) -> None:
     os.chmod(path, default_file_mode())
 
 
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` via a temporary file and rename (never half-written).
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that it is never seen half-written (creating the folder).
 
-    The file gets the default mode (0o666 less the umask), like any file ``open()`` creates.
+    The bytes go to a temporary file ``.<name>.<random>.tmp`` in the same folder, are
+    flushed and fsynced, get the default file mode (0o666 less the umask, like any file
+    ``open()`` creates) and are renamed over ``path``. On any error the temporary file is
+    removed and ``path`` is as it was.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(_jsonable(data), f, indent=2, sort_keys=True)
-            f.write("\n")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         give_default_mode(Path(tmp))
@@ -114,6 +120,19 @@ def write_json_atomic(path: Path, data: Any) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` with `write_bytes_atomic`."""
+    write_bytes_atomic(path, text.encode())
+
+
+def write_json_atomic(path: Path, data: Any, indent: int = 2) -> None:
+    """Write ``data`` as JSON (sorted keys, ``indent`` spaces, a final newline) to ``path``
+    with `write_bytes_atomic`. numpy values become lists and numbers, paths strings, and
+    non-finite floats null."""
+    text = json.dumps(_jsonable(data), indent=indent, sort_keys=True) + "\n"
+    write_bytes_atomic(path, text.encode())
 
 
 def ensure_dir(path: Path, what: str) -> Path:

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from testbed.app import study as st
 from testbed.app.study import StudyRun, expand, load_study, parse_only, run_study
-from testbed.app.study_report import table_markdown
+from testbed.app.study import spec as st
+from testbed.app.study.report import table_markdown
 from testbed.core.config import ConfigError
 from testbed.world.physics import PhysicsDivergence
 
@@ -341,6 +341,37 @@ def test_a_recorded_trial_gives_the_map_sequence_figure(tmp_path):
     assert (images[-1] > 0).sum() >= (images[0] > 0).sum()  # the observed area only grows
     assert (run.folder / "map_sequence.png").stat().st_size > 5000
     assert "`map_sequence.png`" in (run.folder / "table.md").read_text()
+
+
+def test_the_study_package_imports_neither_numpy_torch_nor_mujoco():
+    # Spawned workers import it (their initializer and run_one) before their thread limits
+    # are set; the report (numpy, scipy, matplotlib) is imported when a report is written.
+    code = (
+        "import sys, testbed.app.study, testbed.app.study.runner\n"
+        "print(sorted({'numpy', 'torch', 'mujoco', 'scipy'} & set(sys.modules)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_report_files_are_replaced_whole_with_the_default_mode(tmp_path, monkeypatch):
+    # The report's files go through runio.write_bytes_atomic: a failed write leaves the old
+    # file and no temporary file; a written one has the mode open() gives.
+    from testbed.core import runio
+
+    path = tmp_path / "table.md"
+    runio.write_text_atomic(path, "old\n")
+    assert path.stat().st_mode & 0o777 == runio.default_file_mode()
+
+    def no_space(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(runio.os, "fsync", no_space)
+    with pytest.raises(OSError, match="No space"):
+        runio.write_bytes_atomic(path, b"new\n")
+    assert path.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["table.md"]
 
 
 def test_study_command_exits_1_naming_a_failed_trial(tmp_path, monkeypatch, capsys):

@@ -1,8 +1,8 @@
 """A study's report: results.csv, table.md (Table II with its tests) and PNG figures.
 
-Everything is computed from the rows of `testbed.app.study.run_study` and the trial folders, and
-every file is written atomically (temporary file, then rename), so an interrupted report
-leaves the previous version or the new one, never half of one.
+Everything is computed from the rows of `testbed.app.study.runner.run_study` and the trial
+folders, and every file is written with `testbed.core.runio.write_bytes_atomic`, so an
+interrupted report leaves the previous version or the new one, never half of one.
 """
 
 from __future__ import annotations
@@ -10,15 +10,15 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from testbed.app.study import COLUMNS, RESULTS, StudyRun
+from testbed.app.study.spec import COLUMNS, RESULTS, StudyRun
 from testbed.core import stats
+from testbed.core.runio import write_bytes_atomic
 
 TABLE_KEYS = ("world", "size", "budget")
 """Axes that always index a row of table.md; any other multi-valued grid axis is added."""
@@ -26,21 +26,6 @@ REPLICATES = ("layout", "seed")
 """Axes averaged over within a cell of table.md (and paired across methods in the tests)."""
 SEQUENCE_FRAMES = 4
 """Time points in the map / prediction / confidence figure."""
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def result_columns(run: StudyRun) -> list[str]:

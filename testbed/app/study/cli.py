@@ -1,0 +1,77 @@
+"""``fourcnet study``: run a study file's grid and write its report."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import tyro
+
+from testbed.app.study.runner import run_study
+from testbed.app.study.spec import load_study, parse_only
+from testbed.core.cli import parse
+from testbed.core.config import ConfigError
+
+
+@dataclass(frozen=True)
+class StudyArgs:
+    """Expand the grid of a study TOML file, skip finished trials, run the rest and write
+    results.csv, table.md and plots to OUT/<name>/."""
+
+    file: Annotated[Path, tyro.conf.Positional, tyro.conf.arg(metavar="FILE")]
+    """Study TOML file (e.g. runs/table2.toml)."""
+    only: Annotated[
+        tuple[str, ...], tyro.conf.UseAppendAction, tyro.conf.arg(metavar="AXIS=V1,V2")
+    ] = ()
+    """Run only these values of a grid axis (repeatable: --only predictor=npe,4cnet --only
+    seed=0)."""
+    out: Path = Path("runs/out")
+    """Root of the study folders."""
+    workers: int = max(1, os.cpu_count() or 1)
+    """Local worker processes (1 = run in this process)."""
+    ray: str | None = None
+    """Run trials as Ray tasks: 'auto' (a running cluster or a new local one) or a cluster
+    address."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+def main(argv: list[str], prog: str = "fourcnet study") -> int:
+    """Run ``fourcnet study``; return the exit code (130 when interrupted)."""
+    args = parse(StudyArgs, argv, prog, StudyArgs.__doc__)
+    study = load_study(args.file)
+    only = parse_only(args.only)
+    if args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: give at least 1")
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def _term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, _term)  # a kill runs the same cleanup as Ctrl-C
+    try:
+        run = run_study(study, args.out, only, workers=args.workers, ray=args.ray,
+                        progress=args.progress)
+    except KeyboardInterrupt:
+        print(f"fourcnet study: interrupted; finished trials are kept in "
+              f"{args.out / study.name}; rerun the same command to resume")
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    ok = sum(r["status"] == "ok" for r in run.rows)
+    failed = [r for r in run.rows if r["status"] == "failed"]
+    print(f"study {study.name}: ran {run.ran} trials ({run.failed} failed), skipped "
+          f"{run.skipped} finished; {ok} of {len(run.specs)} trials of the grid done")
+    for name in ("results.csv", "table.md"):
+        print(f"  {run.folder / name}")
+    if failed:
+        # A batch job must see it: exit 1 (a run that could not finish), as `fourcnet run`.
+        print(f"fourcnet study: {len(failed)} trial(s) failed, e.g. {failed[0]['trial']}: "
+              f"{failed[0]['error']} (each folder's error.txt has the traceback); rerun the "
+              "same command to retry only those", file=sys.stderr)
+        return 1
+    return 0

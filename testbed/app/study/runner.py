@@ -1,0 +1,349 @@
+"""Running a study: its unfinished trials on local worker processes or Ray tasks, resumably.
+
+A trial runs in ``<out>/<name>/.running/`` and its folder is moved into place once its
+summary is written; a folder whose summary.json parses and has ``team_coverage`` is complete
+and is skipped on a rerun. A trial that raises is recorded as failed (``error.txt``) and rerun
+next time. Local processes and Ray tasks both call `run_one`, so the two backends give the
+same rows. `run_study` writes the report (`testbed.app.study.report`) at the end, and also
+when interrupted.
+
+This module imports neither numpy, torch nor MuJoCo at import time: spawned workers import it
+and set their thread limits before the first trial imports them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import json
+import math
+import multiprocessing
+import os
+import shutil
+import signal
+import time
+import traceback
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Any
+
+from testbed.app.study.spec import (
+    RUNNING,
+    Study,
+    StudyRun,
+    TrialSpec,
+    expand,
+    read_summary,
+    row_of,
+)
+from testbed.core.config import ConfigError
+from testbed.core.runio import write_text_atomic
+from testbed.core.tasks import THREAD_ENV, ray_tasks
+
+DEFAULT_RETRIES = 2
+"""Times a trial is resubmitted after its worker process died (not after it raised)."""
+
+
+# -- one trial -------------------------------------------------------------------------------
+
+
+def _record_failure(spec: TrialSpec, tb: str, run_dir: Path | None) -> None:
+    """Keep what the trial wrote (moved into its folder) and write error.txt beside it."""
+    folder = spec.folder
+    if folder.exists():
+        shutil.rmtree(folder)
+    if run_dir is not None and run_dir.is_dir():
+        os.rename(run_dir, folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / "config.json").is_file():
+        write_text_atomic(folder / "config.json", json.dumps(spec.config, indent=2) + "\n")
+    write_text_atomic(folder / "error.txt", tb)
+    shutil.rmtree(spec.scratch, ignore_errors=True)
+
+
+def run_one(spec: TrialSpec) -> dict[str, Any]:
+    """Return the row of one trial after running it into its folder (failures recorded).
+
+    The trial runs under ``<study>/.running/<cell-id>/``; once its summary is written the
+    whole folder is renamed to ``<study>/<cell-id>`` (one atomic step). Any exception of the
+    trial (physics divergence included) gives a failed row and ``error.txt``; interrupts
+    (KeyboardInterrupt, SystemExit) propagate and leave no folder behind.
+    """
+    # Imported here: the trial pulls in torch and MuJoCo, which a worker may import only
+    # after `_init_worker` has set its thread limits.
+    from testbed.app.trial import Trial
+    from testbed.app.worlds import trial_config
+
+    t0 = time.perf_counter()
+    run_dir: Path | None = None
+    try:
+        for stale in (spec.folder, spec.scratch):
+            if stale.exists():
+                shutil.rmtree(stale)
+        trial = Trial(trial_config(spec.data), out_root=spec.scratch)
+        run_dir = trial.run_dir
+        summary = trial.run()
+        os.rename(run_dir, spec.folder)
+        shutil.rmtree(spec.scratch, ignore_errors=True)
+        return row_of(spec, summary)
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        _record_failure(spec, traceback.format_exc(), run_dir)
+        error = f"{type(exc).__name__}: {first}"[:300]
+        return row_of(spec, None, error=error, wall=time.perf_counter() - t0)
+
+
+def _error_of(folder: Path) -> str:
+    try:
+        lines = [ln for ln in (folder / "error.txt").read_text().splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return lines[-1].strip()[:300] if lines else "failed"
+
+
+def collect(spec: TrialSpec) -> dict[str, Any] | None:
+    """Return the row of a trial from its folder (done or failed), or None if it has not run."""
+    summary = read_summary(spec.folder)
+    if summary is not None:
+        return row_of(spec, summary)
+    if (spec.folder / "error.txt").is_file():
+        return row_of(spec, None, error=_error_of(spec.folder))
+    return None
+
+
+_NOT_OUTCOMES = ("record", "study")
+"""Fields that change what is logged or where, not what happens: `record`, and `study`, the
+name of the folder a trial was written under (a finished trial copied in from another study
+of the same settings counts as finished)."""
+
+
+def _changed_fields(old: Mapping[str, Any], new: Mapping[str, Any], prefix: str = "") -> list:
+    """Return the dotted fields present in both configs whose values differ."""
+    out = []
+    for k in old.keys() & new.keys():
+        a, b = old[k], new[k]
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += _changed_fields(a, b, f"{prefix}{k}.")
+        elif a != b and not (a is None and isinstance(b, float) and not math.isfinite(b)):
+            out.append(f"{prefix}{k}")  # (JSON stores a non-finite number as null)
+    return sorted(out)
+
+
+def _recover(spec: TrialSpec) -> dict[str, Any] | None:
+    """Return the summary of a finished trial, moving one finished in scratch into place."""
+    summary = read_summary(spec.folder)
+    if summary is None:
+        done = [p for p in spec.scratch.glob("*/*") if read_summary(p) is not None]
+        if len(done) == 1:  # killed between the summary and the move
+            if spec.folder.exists():
+                shutil.rmtree(spec.folder)
+            os.rename(done[0], spec.folder)
+            summary = read_summary(spec.folder)
+        shutil.rmtree(spec.scratch, ignore_errors=True)
+    if summary is None:
+        return None
+    try:
+        old = json.loads((spec.folder / "config.json").read_text())
+    except (OSError, ValueError):
+        return summary
+    # Recording only observes (same seed, same trial), so a trial recorded by hand with
+    # `fourcnet run --record true --overwrite` (for the map-sequence figure) still counts.
+    changed = [f for f in _changed_fields(old, spec.config) if f not in _NOT_OUTCOMES]
+    if changed:
+        raise _Stale(spec.folder, changed)
+    return summary
+
+
+class _Stale(Exception):
+    """A finished trial whose config.json differs from what the study file gives now."""
+
+    def __init__(self, folder: Path, fields: list[str]) -> None:
+        super().__init__(folder)
+        self.folder, self.fields = folder, fields
+
+
+# -- backends --------------------------------------------------------------------------------
+
+
+def _init_worker() -> None:
+    """Limit a worker process to one thread (set before torch is imported) and tie it to its
+    parent: Ctrl-C is the parent's to handle (it stops the workers), and a killed study
+    leaves no trial running."""
+    os.environ.update(THREAD_ENV)
+    import torch  # after the thread limits
+
+    torch.set_num_threads(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if os.uname().sysname == "Linux":
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None).prctl(pr_set_pdeathsig, int(signal.SIGTERM))
+
+
+def _died_row(spec: TrialSpec, why: str) -> dict[str, Any]:
+    _record_failure(spec, why + "\n", None)
+    return row_of(spec, None, error=why)
+
+
+def _run_local(specs: list[TrialSpec], workers: int, retries: int) -> Iterator[dict[str, Any]]:
+    """Yield the rows of ``specs`` run on ``workers`` spawned processes (in-process if 1)."""
+    if workers <= 1:
+        for spec in specs:
+            yield run_one(spec)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    pending, tries = list(specs), dict.fromkeys((s.cell_id for s in specs), 0)
+    while pending:
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker)
+        futures = {pool.submit(run_one, s): s for s in pending}
+        pending = []
+        try:
+            left = set(futures)
+            while left:
+                done, left = wait(left, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    spec = futures[fut]
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool:
+                        tries[spec.cell_id] += 1
+                        if tries[spec.cell_id] <= retries:
+                            pending.append(spec)
+                            continue
+                        row = _died_row(spec, "WorkerLost: the worker process died")
+                    yield row
+        finally:
+            # Never wait for running trials on an interrupt: stop the workers.
+            procs = list((getattr(pool, "_processes", None) or {}).values())
+            for proc in procs:
+                proc.terminate()
+            for proc in procs:
+                proc.join(timeout=10)
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _ray_trial(spec: TrialSpec) -> dict[str, Any]:
+    """Return `run_one` of ``spec`` in a Ray worker limited to one thread."""
+    os.environ.update(THREAD_ENV)
+    import torch  # after the thread limits
+
+    torch.set_num_threads(1)
+    return run_one(spec)
+
+
+def _run_ray(specs: list[TrialSpec], address: str, retries: int) -> Iterator[dict[str, Any]]:
+    """Yield the rows of ``specs`` run as Ray tasks (`testbed.core.tasks.ray_tasks`); a
+    trial whose worker or node was lost past ``retries`` is a failed row."""
+    for i, row, error in ray_tasks(_ray_trial, specs, address, retries):
+        yield row if error is None else _died_row(specs[i], error)
+
+
+
+
+# -- the whole study -------------------------------------------------------------------------
+
+
+class _Lock:
+    """An exclusive lock on the study folder (released by the kernel if the holder dies)."""
+
+    def __init__(self, folder: Path) -> None:
+        self.path = folder / ".lock"
+
+    def __enter__(self) -> _Lock:
+        self._f = open(self.path, "w")  # noqa: SIM115 - closed in __exit__
+        try:
+            fcntl.flock(self._f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._f.close()
+            raise ConfigError(f"{self.path.parent} is in use by another fourcnet study; wait "
+                              "for it or give another --out") from None
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._f.close()
+
+
+def _progress(total: int, name: str, on: bool):
+    if not on or total == 0:
+        return None
+    from tqdm import tqdm  # only when a bar is shown
+
+    return tqdm(total=total, unit="trial", desc=f"study {name}", dynamic_ncols=True)
+
+
+def run_study(
+    study: Study,
+    out: Path = Path("runs/out"),
+    only: Mapping[str, Sequence[str]] | None = None,
+    workers: int = 1,
+    ray: str | None = None,
+    progress: bool = False,
+    retries: int = DEFAULT_RETRIES,
+) -> StudyRun:
+    """Return the run of ``study``: its unfinished (sub-)grid trials run, the report written.
+
+    Trials whose folder holds a valid summary are skipped. ``workers`` local processes, or
+    Ray tasks when ``ray`` is ``"auto"`` or a cluster address. results.csv, table.md and the
+    plots cover every trial of the full grid that has run; they are written at the end and
+    also when interrupted (KeyboardInterrupt re-raised after).
+    """
+    # Imported here: the report needs numpy, scipy and matplotlib, which workers (they
+    # import this module) must not load before their thread limits are set.
+    from testbed.app.study.report import write_report
+
+    all_specs = expand(study, out)
+    chosen = {s.cell_id for s in expand(study, out, only)} if only else None
+    folder = Path(all_specs[0].out) if all_specs else Path(out).resolve() / study.name
+    folder.mkdir(parents=True, exist_ok=True)
+    run = StudyRun(study, folder, all_specs, [])
+    with _Lock(folder):
+        for tmp in folder.glob(".*.tmp"):
+            tmp.unlink()
+        rows: dict[str, dict[str, Any]] = {}
+        todo, stale = [], []
+        for spec in all_specs:
+            if chosen is not None and spec.cell_id not in chosen:
+                continue
+            try:
+                summary = _recover(spec)
+            except _Stale as exc:
+                stale.append(exc)
+                continue
+            if summary is not None:
+                rows[spec.cell_id] = row_of(spec, summary)
+            else:
+                todo.append(spec)
+        if stale:
+            raise ConfigError(
+                f"{len(stale)} finished trials of {folder} ran with other settings than "
+                f"{study.path} gives now (e.g. {stale[0].folder.name}: "
+                f"{', '.join(stale[0].fields[:3])}); delete them to rerun, or use another --out"
+            )
+        shutil.rmtree(folder / RUNNING, ignore_errors=True)
+        run.skipped = (len(chosen) if chosen is not None else len(all_specs)) - len(todo)
+        write_text_atomic(folder / "study.toml", study.path.read_text())
+        backend = _run_ray(todo, ray, retries) if ray else _run_local(todo, workers, retries)
+        bar = _progress(len(todo), study.name, progress)
+        try:
+            for row in backend:
+                rows[row["trial"]] = row
+                run.ran += 1
+                run.failed += row["status"] != "ok"
+                if bar is not None:
+                    bar.set_postfix(done=run.ran - run.failed, failed=run.failed,
+                                    left=len(todo) - run.ran, refresh=False)
+                    bar.update(1)
+        finally:
+            backend.close()  # stops workers still running when interrupted
+            if bar is not None:
+                bar.close()
+            for spec in all_specs:
+                if spec.cell_id not in rows:
+                    row = collect(spec)
+                    if row is not None:
+                        rows[spec.cell_id] = row
+            run.rows = [rows[s.cell_id] for s in all_specs if s.cell_id in rows]
+            shutil.rmtree(folder / RUNNING, ignore_errors=True)
+            write_report(run)
+    return run
