@@ -18,7 +18,7 @@ import numpy as np
 
 from predictor import metrics
 from predictor.data.store import MapDataset
-from predictor.learned import FourCNet
+from predictor.learned import MPNFourCNet
 from testbed.core.runio import write_json_atomic
 
 SETTINGS = [(1, 1), (2, 1), (4, 1), (8, 1), (30, 1), (1, 4), (1, 8)]
@@ -38,11 +38,12 @@ def main() -> None:
     print(
         f"{'model':>12} {'steps':>5} {'K':>3} {'MSE':>8} {'OIOU':>6} {'FSIM':>6} {'ms/sample':>9}"
     )
-    for name in ("4cnet", "4cnet-paper"):
+    for name, stem in (("4cnet-cm", "mpn"), ("4cnet-paper", "mpn_paper")):
         out[name] = {}
         for steps, k in SETTINGS:
-            p = FourCNet(
+            p = MPNFourCNet(
                 name,
+                stem=stem,
                 resolution=ds.preset.world_size / ds.preset.cells,
                 use_cn=False,
                 steps=steps,

@@ -30,7 +30,7 @@ import torch
 from predictor import registry
 from predictor.consistency import sample, sample_steps
 from predictor.forward import map_forward, mpn_cond, obstacle_logits, reg_forward
-from predictor.learned import FourCNet
+from predictor.learned import MapNetFourCNet, MPNFourCNet
 from testbed.core.runio import write_json_atomic
 
 
@@ -45,7 +45,8 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def _measure(
-    p: FourCNet, b: int, rng: np.random.Generator, repeats: int, m: FourCNet | None = None
+    p: MPNFourCNet, b: int, rng: np.random.Generator, repeats: int,
+    m: MapNetFourCNet | None = None,
 ) -> dict[str, float]:
     """Return the latencies (ms) of every module of ``p`` (4cnet-cm) and of ``m``'s map
     network (4cnet) at batch ``b``."""
@@ -141,7 +142,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_grad_enabled(False)
     torch.set_num_threads(args.threads)
-    p = FourCNet(resolution=15 / 64)
+    p = registry.make("4cnet-cm", resolution=15 / 64)
     m = registry.make("4cnet", resolution=15 / 64)  # the shipped pipeline's modules
     rows: dict[str, dict[str, float]] = {}
     rng = np.random.default_rng(0)

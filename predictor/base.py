@@ -27,11 +27,6 @@ class Prediction:
     """Image value above which this method's cells are obstacles."""
     obstacle_prob: np.ndarray | None = None
     """Optional per-cell obstacle probability ``[B, H, W]``."""
-    obstacle_reach: float | None = None
-    """Metres from the observed cells within which this method's obstacle placements are
-    to be trusted: a planner counts farther predicted obstacles as free ground (as NPE
-    assumes). None (the default) trusts them everywhere. The map image itself, and so
-    every Table I metric, is unchanged."""
 
 
 @runtime_checkable

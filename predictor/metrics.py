@@ -20,7 +20,7 @@ an empty region (or no trajectory cells in it, for VTS) gives nan: there is noth
 score. ``evaluate`` computes all four over the unobserved region and over the whole map,
 and, given the grid's cell size, over the *near* region: the unobserved cells within
 `NEAR_RADIUS_M` of an observed one, the only predicted obstacles that buy coverage in the
-exploration loop (docs/results.md, session 18).
+exploration loop (docs/results.md).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ TRAJECTORY_LEVEL = 0.5  # trajectory image value above which a cell is on a traj
 NEAR_RADIUS_M = 2.0
 """Metres from the observed cells that bound the near region: an oracle whose obstacles
 count only this near what the robot saw keeps all of its coverage gain over NPE
-(`planner.predicted_reach`, session 18)."""
+(docs/results.md)."""
 HEIGHT_TOLERANCE = 0.05
 """Image units within which a predicted terrain cell counts as right (`wrong_cells`; the
 CN's training target uses the same)."""

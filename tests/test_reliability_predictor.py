@@ -15,7 +15,6 @@ from pathlib import Path
 import pytest
 import torch
 
-from predictor import registry
 from predictor.data import DataPreset
 from predictor.weights import WEIGHTS_DIR, WeightsError, load_weights, save_weights
 from testbed.app.cli import main
@@ -122,7 +121,7 @@ def test_info_verifies_every_shard_hash(data, tmp_path, capsys):
 
 
 def test_eval_and_build_db_mistakes_exit_2_naming_the_fix(data, tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(registry, "DEFAULT_DATABASE", tmp_path / "db_small.npz")
+    monkeypatch.setenv("FOURCNET_WEIGHTS", str(tmp_path))  # db reads db_small.npz there
     common = ["--data", str(data), "--split", "all", "--no-progress", "--out", str(tmp_path / "e")]
     cases = [
         (["eval", "--methods", "db", *common], "fourcnet build-db"),

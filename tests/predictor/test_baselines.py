@@ -195,16 +195,17 @@ def test_db_rejects_bad_maps() -> None:
 def test_registry_names_and_db_file(
     database_maps: np.ndarray, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    assert {"inpaint", "inpaint-ns", "db"} <= set(registry.names())
+    assert {"inpaint", "db"} <= set(registry.names("core"))
     assert registry.make("inpaint").name == "inpaint"
-    assert registry.make("inpaint-ns").name == "inpaint-ns"
     path = tmp_path / "db_small.npz"
-    monkeypatch.setattr(registry, "DEFAULT_DATABASE", path)
     with pytest.raises(FileNotFoundError, match="db_small.npz.*fourcnet build-db"):
-        registry.make("db")
+        registry.make("db", weights=tmp_path)
     DatabasePredictor.build(database_maps[:20], path)
-    db = registry.make("db")
+    db = registry.make("db", weights=tmp_path)
     assert isinstance(db, DatabasePredictor) and len(db) == 20
+    # Without a folder: the one $FOURCNET_WEIGHTS names, read when the predictor is made.
+    monkeypatch.setenv("FOURCNET_WEIGHTS", str(tmp_path))
+    assert len(registry.make("db")) == 20
 
 
 def test_db_non_square_maps_use_the_four_shape_keeping_transforms() -> None:

@@ -1,4 +1,4 @@
-"""Trajectory conditioning (issues 10 and 12): different trajectories change the outputs.
+"""Trajectory conditioning: different trajectories change the outputs.
 
 Two trajectory images (a row and a column of driven cells through the unobserved part of a
 map) must give different trajectory embeddings (the CMTP encoder), different MPN maps and
@@ -103,7 +103,8 @@ def _fresh_mpn(token_dim: int, cond: str = "cross") -> Denoiser:
 def _mpn_predict(encoder, mpn, scene: dict, key: str) -> np.ndarray:
     """Return a fresh 4CNet-MPN predictor's map (seed 0, first call) for trajectory ``key``."""
     nets = {"traj_encoder": (encoder, {}), "mpn": (mpn, {"config": {"prior": False}})}
-    p = learned.FourCNet("4cnet", seed=0, use_cn=False, obstacle_head=False, given=nets)
+    p = learned.MPNFourCNet("mpn", seed=0, use_cn=False, stem="mpn", obstacle_head=False,
+                            given=nets)
     return p.predict(scene["obs"], scene["mask"], scene[key]).image
 
 
@@ -192,8 +193,9 @@ def shipped() -> dict[str, tuple[torch.nn.Module, dict]]:
 
 
 def _shipped_mpn_predict(nets: dict, scene: dict, key: str) -> np.ndarray:
-    """Return the shipped 4cnet-mpn map (the MPN refining unet-reg; no CN, no head)."""
-    p = learned.FourCNet("4cnet", seed=0, use_cn=False, obstacle_head=False, given=nets)
+    """Return the shipped MPN's own map (the MPN refining unet-reg; no CN, no head)."""
+    p = learned.MPNFourCNet("mpn", seed=0, use_cn=False, stem="mpn", obstacle_head=False,
+                            given=nets)
     return p.predict(scene["obs"], scene["mask"], scene[key]).image
 
 
@@ -210,8 +212,8 @@ def test_shipped_encoder_embeds_different_trajectories_differently(shipped, scen
     assert torch.equal(za, za2) and torch.equal(ta, ta2)
 
 
-def test_shipped_4cnet_mpn_map_follows_the_trajectory_through_its_prior(shipped, scene):
-    # Asserts: the shipped 4cnet-mpn map differs between the row and the column by >= CHANGE
+def test_shipped_mpn_map_follows_the_trajectory_through_its_prior(shipped, scene):
+    # Asserts: the shipped MPN's own map differs between the row and the column by >= CHANGE
     # (measured 0.017-0.042 over 18 pairs; same seed, so the same sampler noise). The change
     # comes from the unet-reg prior the MPN refines (the prior alone moves by the same
     # amount, asserted here too), not from the MPN's own conditioning (next test). Same
@@ -252,41 +254,11 @@ def test_shipped_mpn_itself_follows_the_trajectory(shipped, scene):
 @pytest.mark.xfail(
     strict=True,
     reason="the shipped T-AEM barely uses its trajectory embedding: the row vs the column "
-    "moves its map by 6.1e-3 here, below CHANGE = 0.01 (session 22's hour-trained weights: "
-    "2.8e-3-1.2e-2 over 18 row/column pairs on 3 maps, 5 of them >= CHANGE; session 1's "
-    "4-minute weights: 3.6e-4-3.6e-3)",
+    "moves its map by 6.1e-3 here, below CHANGE = 0.01 (2.8e-3-1.2e-2 over 18 row/column "
+    "pairs on 3 maps, 5 of them >= CHANGE)",
 )
 def test_shipped_taem_map_follows_the_trajectory(shipped, scene):
     # Asserts: the shipped T-AEM's map differs between the row and the column by >= CHANGE.
     p = learned.AEMPredictor(trajectory=True, given=shipped)
     a, b = (p.predict(scene["obs"], scene["mask"], scene[k]).image for k in "ab")
     assert _max_change(a, b, scene["mask"]) >= CHANGE
-
-
-def _off_trajectories(scene: dict) -> np.ndarray:
-    """Return unobserved cells off both trajectories and their 3 x 3 neighbourhoods."""
-    near = np.zeros((CELLS, CELLS), bool)
-    both = (scene["a"][0] + scene["b"][0]) > 0
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            near |= np.roll(np.roll(both, dy, 0), dx, 1)
-    return ~scene["mask"][0] & ~near
-
-
-def test_shipped_4cnet_traj_map_network_follows_the_trajectory(scene):
-    # Asserts: the shipped 4cnet-traj's own map (map_net_traj on the spatial encoder's tokens,
-    # no obstacle decisions, no CN) differs between the row and the column by >= CHANGE on
-    # unobserved cells off both trajectories (measured: at most 0.050, mean 0.014, 58 % of
-    # those cells move by more than 0.01; the shipped MPN's own conditioning moves its map by
-    # at most 1.4e-4); with the encoder blinded those cells do not move at all, so the change
-    # flows through the trajectory encoder and attention.
-    maps = {}
-    for blind in (False, True):
-        p = learned.FourCNet("4cnet-traj", seed=0, use_cn=False, obstacle_head=False,
-                             use_mpn=False, map_net=True, map_stem="map_net_traj",
-                             blind_encoder=blind)
-        maps[blind] = [p.predict(scene["obs"], scene["mask"], scene[k]).image[0] for k in "ab"]
-    off = _off_trajectories(scene)
-    change = float(np.abs(maps[False][0] - maps[False][1])[off].max())
-    assert change >= CHANGE, change
-    np.testing.assert_array_equal(maps[True][0][off], maps[True][1][off])

@@ -1,4 +1,4 @@
-"""A tiny consistency model learns a two-mode distribution (issue 12).
+"""A tiny consistency model learns a two-mode distribution.
 
 The project's own pieces do the work: ``ct_loss`` (consistency training against an EMA
 target), the N(k) / mu(k) curriculum (``n_schedule``, ``mu_schedule``), ``ema_update``, the

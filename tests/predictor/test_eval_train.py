@@ -35,7 +35,7 @@ def test_eval_writes_table_csv_stats_and_figure(data, tmp_path, capsys):
         [
             "eval",
             "--methods",
-            "npe,inpaint,inpaint-ns",
+            "npe,inpaint,unet-reg",
             "--data",
             str(data),
             "--split",
@@ -51,7 +51,7 @@ def test_eval_writes_table_csv_stats_and_figure(data, tmp_path, capsys):
     )
     assert code == 0
     table = (out / "table.md").read_text()
-    for m in ("npe", "inpaint", "inpaint-ns"):
+    for m in ("npe", "inpaint", "unet-reg"):
         assert f"| {m} |" in table
     assert "CSP 25%" in table and "CSP 100%" in table and "Wilcoxon" in table
     # Three blocks: unobserved cells, those within 2 m of observed ones (near), the map.
@@ -149,24 +149,14 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     again = json.loads((w / "mpn_small.json").read_text())
     assert again["calibration"]["split"] == "val" and again["sha256"] == side["sha256"]
     assert 0.4 <= again["threshold"] <= 0.9 and "mse_unobserved" in again["held_out"]
-    # 4cnet-cm-spread: the spread of the MPN's samples is its confidence (no CN is read).
-    from predictor.learned import FourCNet
+    # The MPN pipeline reads its sampling defaults from the sidecar: 4 one-step samples.
+    from predictor.learned import MapNetFourCNet, MPNFourCNet, SeparateHeadFourCNet
 
-    o2 = np.zeros((2, 64, 64), np.float32)
-    m2 = np.zeros((2, 64, 64), bool)
-    m2[:, :24] = True
-    o2[m2] = 0.3
-    spread = FourCNet("4cnet-cm-spread", resolution=7.5 / 32, root=w, confidence="spread",
-                      obstacle_head=False)
-    out = spread.predict(o2, m2, np.zeros_like(o2))
-    assert spread.cn is None and spread.samples == 4 and out.confidence.shape == (2, 64, 64)
-    assert np.all(out.confidence[m2] == 1.0)
-    want = np.clip(1.0 - 2.0 * spread.last_spread, 0.0, 1.0)
-    np.testing.assert_allclose(out.confidence[~m2], want[~m2], atol=1e-6)
-    assert want[~m2].std() > 0  # the samples differ, so the spread ranks cells
-    with pytest.raises(ValueError, match="samples >= 2"):
-        FourCNet(resolution=7.5 / 32, root=w, confidence="spread", samples=1)
-    # The obstacle head: trained from unet-reg's weights, calibrated on val, used by 4cnet.
+    cm = MPNFourCNet(resolution=7.5 / 32, root=w, use_cn=False, obstacle_head=False)
+    assert (cm.samples, cm.steps, cm.threshold) == (4, 1, again["threshold"])
+    assert cm.prior_net is not None and cm.head is None and not cm.deterministic
+    # The obstacle head: trained from unet-reg's weights, calibrated on val, used by 4cnet-cm
+    # and 4cnet-sep.
     assert (
         main(["train", "obstacle", "--steps", "2", "--run-dir", str(tmp_path / "o"), *common]) == 0
     )
@@ -180,36 +170,44 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     mask = np.zeros((2, 64, 64), bool)
     mask[:, :24] = True
     obs[mask] = 0.3
-    with_head = FourCNet(resolution=7.5 / 32, root=w, use_cn=False)
-    assert with_head.head is not None
+    with_head = MPNFourCNet(resolution=7.5 / 32, root=w, use_cn=False, obstacle_head=True)
+    assert with_head.head is not None and with_head.head_threshold == head["threshold"]
     img = with_head.predict(obs, mask, np.zeros_like(obs)).image
     u = img[~mask]
     t = with_head.threshold
     assert np.all((u >= t + HEAD_MARGIN - 1e-6) | (u <= t - HEAD_MARGIN + 1e-6))
     assert np.all(img[mask] == 0.3)
-    assert FourCNet(resolution=7.5 / 32, root=w, use_cn=False, obstacle_head=False).head is None
+    # The separate-head pipeline: unet-reg's map with the head's decisions.
+    sep = SeparateHeadFourCNet(resolution=7.5 / 32, root=w, use_cn=False)
+    assert sep.head is not None and sep.deterministic
+    img = sep.predict(obs, mask, np.zeros_like(obs)).image
+    u, t = img[~mask], sep.threshold
+    assert np.all((u >= t + HEAD_MARGIN - 1e-6) | (u <= t - HEAD_MARGIN + 1e-6))
     # The map network: warm-started from unet-reg, two thresholds fitted on val, and then
     # 4cnet's pipeline (one pass gives the map and the obstacle decisions).
-    sep = FourCNet(resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False)
-    assert sep.map_net is None and sep.head is not None
     assert main(["train", "map", "--steps", "2", "--run-dir", str(tmp_path / "mn"), *common]) == 0
     side = json.loads((w / "map_net_small.json").read_text())
     assert side["init"] == "unet_reg" and 0.4 <= side["threshold"] <= 0.9
     assert 0.1 <= side["head_threshold"] <= 0.9 and "oiou_unobserved" in side["held_out"]
-    one = FourCNet(resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False)
-    assert one.map_net is not None and one.prior_net is None and one.head is None
+    one = MapNetFourCNet(resolution=7.5 / 32, root=w, use_cn=False, map_stem="map_net")
+    assert one.map_net is not None and one.head is None
     assert one.threshold == side["threshold"] and one.head_threshold == side["head_threshold"]
     img = one.predict(obs, mask, np.zeros_like(obs)).image
     u, t = img[~mask], one.threshold
     assert np.all((u >= t + HEAD_MARGIN - 1e-6) | (u <= t - HEAD_MARGIN + 1e-6))
     assert np.all(img[mask] == 0.3)
-    own = FourCNet(resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False, obstacle_head=False)
-    assert own.name == "4cnet-nocn-nohead" and not np.array_equal(
-        own.predict(obs, mask, np.zeros_like(obs)).image, img
-    )
+    own = MapNetFourCNet(resolution=7.5 / 32, root=w, use_cn=False, map_stem="map_net",
+                         obstacle_decisions=False)
+    assert not np.array_equal(own.predict(obs, mask, np.zeros_like(obs)).image, img)
+    # D_PM of the map network's own map: --map-stem, with the network's threshold.
+    pm = tmp_path / "pm-map"
+    assert main(["data", "predicted", "--map-stem", "map_net", "--weights-dir", str(w),
+                 "--data", str(data), "--out", str(pm), "--no-progress"]) == 0
+    made_by = json.loads((pm / "manifest.json").read_text())["predictor"]
+    assert made_by["name"] == "map_net" and made_by["threshold"] == side["threshold"]
     # --finetune: map_net_ft starts as a copy of map_net (at a learning rate of 1e-9 it stays
     # one) and trains on --data plus each --mix (here the same set twice, repeated 1 and 2
-    # times); 4cnet-ft loads it.
+    # times); 4cnet's pipeline loads it.
     ft = ["train", "map", "--finetune", "--steps", "2", "--lr", "1e-9"]
     ft += ["--mix", str(data), str(data), "--mix-repeat", "1", "2"]
     assert main([*ft, "--run-dir", str(tmp_path / "ft"), *common]) == 0
@@ -223,9 +221,8 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     b = load_network("map_net_ft", "small", w, dim)[0].state_dict()
     assert a.keys() == b.keys()
     assert max(float((a[k].float() - b[k].float()).abs().max()) for k in a) < 1e-6
-    ft_pred = FourCNet("4cnet-ft", resolution=7.5 / 32, root=w, use_cn=False, use_mpn=False,
-                       map_stem="map_net_ft")
-    assert ft_pred.map_net is not None
+    ft_pred = MapNetFourCNet(resolution=7.5 / 32, root=w, use_cn=False)
+    assert ft_pred.map_stem == "map_net_ft" and ft_pred.threshold == side_ft["threshold"]
     # --finetune-from map_net_ft continues the fine-tune; --edge-weight adds the Sobel term,
     # logged as its own loss part and named in the sidecar.
     ft2 = ["train", "map", "--finetune", "--finetune-from", "map_net_ft", "--edge-weight", "0.1",
@@ -237,10 +234,6 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     assert side_ft2["loss"] == "mse + 0.05 (bce+dice) + 0.1 sobel + 0.5 (bce+dice within 2 m)"
     header = (tmp_path / "ft2" / "loss.csv").read_text().splitlines()[0].split(",")
     assert "edge" in header and "near" in header
-    # `map_net=False` keeps the separate prior and head (and the MPN selects them always).
-    kw = {"resolution": 7.5 / 32, "root": w, "use_cn": False}
-    assert FourCNet(**kw, use_mpn=False, map_net=False).map_net is None
-    assert FourCNet(**kw).map_net is None
 
 
 def test_map_net_starts_as_unet_reg_and_learns_both_outputs():

@@ -88,13 +88,18 @@ def test_aem_slides_over_a_30_m_map_without_stretching_it():
 
 
 def test_shipped_4cnet_skips_the_mpn_and_4cnet_cm_samples_it_on_the_prior():
+    from predictor.learned import MapNetFourCNet, MPNFourCNet, SeparateHeadFourCNet
+
     obs, mask, traj = _maps(2)
     shipped = registry.make("4cnet", resolution=0.1)
-    assert not shipped.use_mpn and shipped.deterministic and shipped.map_net is not None
+    assert isinstance(shipped, MapNetFourCNet) and shipped.deterministic
+    assert shipped.map_stem == "map_net_ft" and shipped.cn is not None
     # 4cnet-sep is the unet-reg prior + obstacle head; 4cnet-cm puts the MPN between them.
     base = registry.make("4cnet-sep", resolution=0.1)
     cm = registry.make("4cnet-cm", resolution=0.1)
-    assert not base.use_mpn and base.deterministic and cm.use_mpn and not cm.deterministic
+    assert isinstance(base, SeparateHeadFourCNet) and base.deterministic
+    assert isinstance(cm, MPNFourCNet) and not cm.deterministic
+    assert cm.stem == "mpn" and cm.prior_net is not None and cm.head is not None
     a, b = base.predict(obs, mask, traj), cm.predict(obs, mask, traj)
     unobs = ~mask
     diff = np.abs(a.image[unobs] - b.image[unobs]).mean()

@@ -21,7 +21,7 @@ SHIPPED = (
     "traj_encoder",
     "unet_reg",
     "obstacle_head",
-    "map_net",
+    "map_net_ft",
     "mpn",
     "mpn_paper",
     "cn",

@@ -21,12 +21,12 @@ def fixed_set() -> dict[str, np.ndarray]:
     return {"truth": truth, "mask": mask, "traj": traj, "obs": np.where(mask, truth, 0.0)}
 
 
-SHIPPED = ["unet-reg", "4cnet", "4cnet-base"]
+SHIPPED = ["unet-reg", "4cnet", "4cnet-cm"]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
-    for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head", "map_net", "map_net_ft"):
+    for stem in ("traj_encoder", "unet_reg", "mpn", "cn", "obstacle_head", "map_net_ft"):
         assert weights_path(stem).is_file(), f"{weights_path(stem)} is not shipped"
     f = fixed_set
     pred = registry.make(name, None, resolution=get_preset("small").resolution, seed=0).predict(
@@ -45,8 +45,7 @@ def test_shipped_weights_beat_inpaint_on_unobserved_mse(name, fixed_set):
 
 @pytest.mark.parametrize(
     "name",
-    ["4cnet", "4cnet-nocn", "4cnet-nohead", "4cnet-sep", "4cnet-paper", "4cnet-base", "unet-reg",
-     "aem", "taem"],
+    ["4cnet", "4cnet-nocn", "4cnet-sep", "4cnet-paper", "unet-reg", "aem", "taem"],
 )
 def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
     from testbed.app.trial import Trial, TrialConfig
@@ -67,19 +66,17 @@ def test_every_learned_exploration_method_runs_a_trial(name, tmp_path):
         assert r["energy_used"] <= r["energy_budget"] + 0.15
 
 
-def test_4cnet_is_the_fine_tuned_map_network_and_4cnet_base_the_earlier_one(fixed_set):
-    # Since session 16 4cnet runs map_net_ft (the best in the loop); 4cnet-ft names the same
-    # pipeline, and 4cnet-base keeps map_net.
+def test_4cnet_nocn_is_4cnet_without_its_confidence(fixed_set):
+    # 4cnet and 4cnet-nocn run the same fine-tuned map network (map_net_ft): the same maps,
+    # and no confidence without the CN.
     f = fixed_set
     res = get_preset("small").resolution
     got = {
         n: registry.make(n, None, resolution=res, seed=0).predict(f["obs"], f["mask"], f["traj"])
-        for n in ("4cnet", "4cnet-ft", "4cnet-base")
+        for n in ("4cnet", "4cnet-nocn")
     }
-    np.testing.assert_array_equal(got["4cnet"].image, got["4cnet-ft"].image)
-    np.testing.assert_array_equal(got["4cnet"].confidence, got["4cnet-ft"].confidence)
-    unobserved = ~f["mask"]
-    assert np.abs(got["4cnet"].image - got["4cnet-base"].image)[unobserved].max() > 0.05
+    np.testing.assert_array_equal(got["4cnet"].image, got["4cnet-nocn"].image)
+    assert got["4cnet"].confidence is not None and got["4cnet-nocn"].confidence is None
 
 
 def test_shipped_4cnet_beats_unet_reg_on_obstacles_within_5_percent_mse(fixed_set):
@@ -98,9 +95,9 @@ def test_shipped_4cnet_beats_unet_reg_on_obstacles_within_5_percent_mse(fixed_se
     assert ours["vts_unobserved"] >= reg["vts_unobserved"], got
 
 
-def test_shipped_4cnet_ft_beats_inpaint_on_the_held_out_rocky_family():
-    # Issue 10, item 3 on a fixed set: 24 samples of the rocky generator family (obstacle
-    # shapes and relief no network trained on), seed 987654: better MSE and OIOU than Telea.
+def test_shipped_4cnet_beats_inpaint_on_the_held_out_rocky_family():
+    # 24 samples of the rocky generator family (obstacle shapes and relief no network trained
+    # on), seed 987654: better MSE and OIOU than Telea.
     from predictor.data.families import with_family
 
     data = with_family(get_preset("small").data, "rocky")
@@ -110,13 +107,13 @@ def test_shipped_4cnet_ft_beats_inpaint_on_the_held_out_rocky_family():
     traj = np.stack([r["trajectories"][-1] for r in rows]).astype(np.float32)
     obs = np.where(mask, truth, 0.0)
     got = {}
-    for name in ("4cnet-ft", "inpaint"):
+    for name in ("4cnet", "inpaint"):
         p = registry.make(name, None, resolution=get_preset("small").resolution, seed=0).predict(
             obs, mask, traj
         )
         m = metrics.evaluate(p.image, truth, mask, traj, p.threshold)
         got[name] = {k: float(np.nanmean(v)) for k, v in m.items()}
-    ours, telea = got["4cnet-ft"], got["inpaint"]
+    ours, telea = got["4cnet"], got["inpaint"]
     assert ours["mse_unobserved"] < telea["mse_unobserved"], got
     assert ours["oiou_unobserved"] > telea["oiou_unobserved"] + 0.05, got
 
@@ -137,4 +134,25 @@ def test_shipped_weights_were_trained_with_the_encoders_shipped_beside_them():
             assert enc in rec.get("trained_with", {}), f"{side.name} does not name its {enc}"
         check_trained_with(stem, rec, p, WEIGHTS_DIR)
         readers += bool(encoders)
-    assert readers >= 7  # unet-reg, the MPNs, the obstacle head, three map networks, T-AEM
+    assert readers >= 6  # unet-reg, the two MPNs, the obstacle head, the map network, T-AEM
+
+
+def test_every_shipped_weights_file_is_loaded_by_a_registered_predictor(monkeypatch):
+    """The shipped folder holds only weights some registered predictor loads."""
+    from predictor import learned
+    from predictor.weights import WEIGHTS_DIR
+
+    loaded: set[str] = set()
+    load = learned.load_network
+
+    def spy(stem, *args, **kwargs):
+        loaded.add(stem)
+        return load(stem, *args, **kwargs)
+
+    monkeypatch.setattr(learned, "load_network", spy)
+    for name in registry.names():
+        if name != "db" and not registry.needs_world(name):
+            registry.make(name)
+    shipped = {p.name.removesuffix("_small.safetensors")
+               for p in WEIGHTS_DIR.glob("*_small.safetensors")}
+    assert shipped == loaded, (sorted(shipped - loaded), sorted(loaded - shipped))

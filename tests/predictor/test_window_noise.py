@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from predictor.learned import FourCNet, load_network, window_seed
+from predictor.learned import MPNFourCNet, load_network, window_seed
 
 
 @pytest.fixture(scope="module")
@@ -16,13 +16,14 @@ def nets() -> dict:
     return {"traj_encoder": enc, **{s: load_network(s, token_dim=dim) for s in ("mpn", "unet_reg")}}
 
 
-def _mpn(nets: dict, seed: int, samples: int | None = None) -> FourCNet:
+def _mpn(nets: dict, seed: int, samples: int | None = None) -> MPNFourCNet:
     """Return the shipped MPN's own map (no CN, no head): its output is the sampled map."""
-    return FourCNet(seed=seed, use_cn=False, obstacle_head=False, samples=samples, given=nets)
+    return MPNFourCNet("mpn", seed=seed, use_cn=False, stem="mpn", obstacle_head=False,
+                       samples=samples, given=nets)
 
 
 @pytest.fixture()
-def mpn(nets) -> FourCNet:
+def mpn(nets) -> MPNFourCNet:
     return _mpn(nets, 5)
 
 
@@ -33,7 +34,7 @@ def test_window_seeds_differ_per_window_and_keep_the_per_call_seed() -> None:
     assert all(0 <= s < 2**64 for s in seeds)
 
 
-def test_each_window_gets_its_own_noise(mpn: FourCNet, monkeypatch) -> None:
+def test_each_window_gets_its_own_noise(mpn: MPNFourCNet, monkeypatch) -> None:
     # A map three windows wide with nothing observed: every window sees the same input, so
     # any difference between their outputs comes from their noise.
     outputs: dict[int, np.ndarray] = {}
