@@ -37,7 +37,7 @@ CLI = [sys.executable, "-m", "testbed.app.cli"]
 SMALL = [
     "--terrain-size", "8,8", "--terrain-obstacles-fraction", "0.06", "--robots", "2",
     "--predictor", "npe", "--budget-energy", "25", "--sim-comms-range", "3",
-    "--planner-max-speed", "0.3", "--planner-utility", "paper", "--record", "false",
+    "--planning.navigation.max-speed", "0.3", "--planner", "paper", "--record", "false",
 ]  # fmt: skip
 
 

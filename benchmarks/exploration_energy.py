@@ -39,18 +39,24 @@ def _csv(text: str) -> list[str]:
 
 
 def _planner_fields(items: list[str], parser: argparse.ArgumentParser) -> dict:
-    """Return ``{field: value}`` of ``FIELD=VALUE`` items, values parsed as TOML scalars."""
+    """Return the nested PlannerConfig table of ``GROUP.FIELD=VALUE`` items, values parsed as
+    TOML scalars."""
     import tomllib
 
-    out = {}
+    out: dict = {}
     for item in items:
         field, sep, value = item.partition("=")
         if not sep or not field:
-            parser.error(f"--planner {item!r}: expected FIELD=VALUE, e.g. territory=starts")
+            parser.error(f"--planning {item!r}: expected FIELD=VALUE, e.g. territory.mode=starts")
         try:
-            out[field] = tomllib.loads(f"v = {value}")["v"]
+            parsed = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            out[field] = value  # a bare word: a string choice such as starts
+            parsed = value  # a bare word: a string choice such as starts
+        *groups, name = field.split(".")
+        table = out
+        for group in groups:
+            table = table.setdefault(group, {})
+        table[name] = parsed
     return out
 
 
@@ -78,7 +84,8 @@ def run_cell(
                 "record": False,
                 "study": f"energy-{utility}",
                 "terrain": {"size": [size, size]},
-                "planner": {"utility": utility, **(planner or {})},
+                "planner": utility,
+                "planning": planner or {},
             }
         )
         rows.append(Trial(cfg, out_root=out_root).run())
@@ -117,17 +124,19 @@ def main() -> None:
     p.add_argument("--budgets", default="low,medium,high")
     p.add_argument("--predictors", default="oracle,npe")
     p.add_argument("--seeds", default="0,1")
-    p.add_argument("--utility", default="visibility", help="planner utility: visibility, paper")
     p.add_argument(
-        "--planner",
+        "--utility", default="visibility", help="planner: visibility, paper, nearest-frontier"
+    )
+    p.add_argument(
+        "--planning",
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="PlannerConfig field for every trial (repeatable), e.g. territory=starts",
+        help="PlannerConfig field for every trial (repeatable), e.g. territory.mode=starts",
     )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON report path")
     args = p.parse_args()
-    planner = _planner_fields(args.planner, p)
+    planner = _planner_fields(args.planning, p)
     seeds = [int(s) for s in _csv(args.seeds)]
     rows = []
     cols = (

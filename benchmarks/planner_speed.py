@@ -1,10 +1,11 @@
 """Time one planning cycle (frontiers + utility + Dijkstra/A*) and A* alone.
 
-Both utilities are timed: ``paper`` (Eq. 15-17) and ``visibility`` (LiDAR ray casting along
-each candidate path, with a 1.5 m sensing range as in the trials), and ``visibility`` without
-the lane sweeps (``visibility-no-lanes``, the default up to session 14). ``utility_ms`` scores
-every candidate (`evaluate_frontiers`); ``plan_cycle_ms`` is the policy's cycle, which asks
-for the best candidate only and skips those whose gain bound cannot beat it.
+Every core planner is timed: ``paper`` (Eq. 15-17), ``visibility`` (LiDAR ray casting along
+each candidate path, with a 1.5 m sensing range as in the trials), ``visibility`` without the
+lane sweeps (``visibility-no-lanes``, so the cost of the lanes is a ratio measured in the same
+run) and ``nearest-frontier``. ``utility_ms`` scores every candidate (the utility's cycle);
+``plan_cycle_ms`` is the planner's cycle, in which the visibility utility asks for the best
+candidate only and skips those whose gain bound cannot beat it.
 
 Synthetic worlds: smooth seeded heights (Gaussian-filtered noise, a Diamond-square stand-in),
 blob obstacles, a partially observed mask (sensor discs along a random walk) and a received
@@ -34,11 +35,11 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from planner.config import PlannerConfig
+from planner.belief import Belief, cost_field
+from planner.config import PlannerConfig, UtilityConfig
 from planner.elastic_band import ElasticBand
 from planner.frontiers import find_frontiers
-from planner.policy import ExplorationPolicy
-from planner.utility import Belief, cost_field, evaluate_frontiers
+from planner.registry import PLANNERS
 from testbed.core.grid import astar, inflate_obstacles
 from testbed.core.maps import Z_MAX, heights_to_image
 from testbed.core.runio import write_json_atomic
@@ -46,13 +47,12 @@ from testbed.core.runio import write_json_atomic
 CASES = (("15m-0.1m", 150, 0.1), ("15m-224", 224, 15.0 / 224), ("30m-450", 450, 30.0 / 450))
 SENSOR_RANGE = 3.0  # m, radius of each observed disc along the walk
 LIDAR_RANGE = 1.5  # m, the trials' sensing range the visibility utility casts to
-# Planner variants timed: the two utilities on today's defaults, and the visibility utility
-# without lane sweeps (the default up to session 14), so the cost of the lanes is a ratio
-# measured in the same run.
+# Variants timed: (planner name, UtilityConfig fields over the defaults).
 VARIANTS = {
-    "paper": {"utility": "paper"},
-    "visibility": {"utility": "visibility"},
-    "visibility-no-lanes": {"utility": "visibility", "lanes": "off"},
+    "paper": ("paper", {}),
+    "visibility": ("visibility", {}),
+    "visibility-no-lanes": ("visibility", {"lanes": False}),
+    "nearest-frontier": ("nearest-frontier", {}),
 }
 TARGET_CYCLE_MS = 50.0  # per robot on 150 x 150
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "planner_speed.json"
@@ -157,20 +157,26 @@ def timed(fn: Callable[[], object], repeats: int) -> tuple[float, object]:
 
 def bench_case(name: str, n: int, resolution: float, repeats: int, utility: str) -> dict:
     """Return the timings (ms) and sizes of one synthetic world under one `VARIANTS` entry."""
-    cfg = PlannerConfig(sensor_range=LIDAR_RANGE, **VARIANTS[utility])
+    planner_name, fields = VARIANTS[utility]
+    cfg = PlannerConfig(utility=UtilityConfig(sensor_range=LIDAR_RANGE, **fields))
+    planner = PLANNERS.make(planner_name, config=cfg)
     belief, start = synthetic_world(n, resolution, seed=n)
     pose = (*belief.grid.cell_to_world(np.asarray(start)), 0.0)
     row: dict = {"case": name, "utility": utility, "cells": f"{n}x{n}", "resolution_m": resolution}
     row["observed_frac"] = float(belief.observed.mean())
 
     frontier_ms, frontiers = timed(
-        lambda: find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size), repeats
+        lambda: find_frontiers(belief.observed, belief.obstacles, cfg.utility.min_frontier_size),
+        repeats,
     )
     field_ms, field = timed(lambda: cost_field(belief, start, cfg), repeats)
-    utility_ms, cands = timed(
-        lambda: evaluate_frontiers(belief, frontiers, start, cfg, field=field), repeats
-    )
-    policy = ExplorationPolicy(cfg)
+    every = {"best_only": False} if planner_name == "visibility" else {}
+
+    def score() -> list:
+        return planner.utility.cycle(belief, field, None).candidates(frontiers, **every)
+
+    utility_ms, cands = timed(score, repeats)
+    policy = planner
     cycle_ms, _ = timed(lambda: policy.plan(belief, pose, energy_left=None), repeats)
     row.update(
         frontiers=len(frontiers),
@@ -181,7 +187,7 @@ def bench_case(name: str, n: int, resolution: float, repeats: int, utility: str)
         plan_cycle_ms=cycle_ms,
     )
 
-    blocked = inflate_obstacles(belief.obstacles, cfg.robot_radius / resolution)
+    blocked = inflate_obstacles(belief.obstacles, cfg.navigation.robot_radius / resolution)
     far = np.argwhere(~blocked & np.isfinite(field.cost))
     goal = tuple(int(v) for v in far[np.argmax(np.hypot(*(far - start).T))])
     astar_ms, path = timed(lambda: astar(blocked, belief.heights, start, goal, resolution), repeats)
@@ -201,7 +207,7 @@ def bench_case(name: str, n: int, resolution: float, repeats: int, utility: str)
     fast_max = float(field.cost[np.isfinite(field.cost)].max())
     row["dijkstra_costs_match"] = bool(ref_max is not None and math.isclose(ref_max, fast_max))
 
-    band = ElasticBand(cfg)
+    band = ElasticBand(cfg.navigation)
     angles = np.linspace(-math.pi, math.pi, 720, endpoint=False)
     scan = np.asarray(pose[:2]) + 2.0 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
     path_xy = policy.path_xy if policy.path_xy.shape[0] else np.asarray([pose[:2]])

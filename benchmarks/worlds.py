@@ -2,11 +2,11 @@
 
     python -m benchmarks.worlds [--seeds 5] [--sizes 15,30] [--out benchmarks/out/worlds.json]
 
-For every preset in runs/worlds/ on square worlds of each size and seeds 0..seeds-1:
+For every preset in assets/worlds/ on square worlds of each size and seeds 0..seeds-1:
 obstacle share of the cells, number of obstacles, CPU time of `place_obstacles` (the rest of
 `generate_terrain` is heights and the final raster), the largest connected component's share
 of the free cells (raw free cells, 4-connected) and of the planner's configuration space
-(free cells farther than PlannerConfig.robot_radius from obstacles and the world edge,
+(free cells farther than NavigationConfig.robot_radius from obstacles and the world edge,
 8-connected), the detour factor (8-connected shortest path in configuration space over the
 straight line, mean over random pairs of the largest component: what an optimistic planner
 that assumes unknown space free underestimates), the climb per metre along straight grid
@@ -27,7 +27,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 import testbed.world.terrain as terrain_mod
-from planner.config import PlannerConfig
+from planner.config import NavigationConfig
 from testbed.app.worlds import trial_config, world_names
 from testbed.core.grid import inflate_obstacles
 from testbed.core.runio import write_json_atomic
@@ -114,7 +114,7 @@ def measure(world: str, size: float, seed: int, times: list[float]) -> dict[str,
     t = generate_terrain(cfg.terrain, seed)
     g = t.grid
     raw, _ = largest_share(~g.obstacles, eight=False)
-    radius = PlannerConfig().robot_radius
+    radius = NavigationConfig().robot_radius
     c, main = largest_share(cspace(g.obstacles, g.resolution, radius), eight=True)
     rng = np.random.default_rng(seed)
     starts_ok = 0

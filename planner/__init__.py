@@ -1,63 +1,18 @@
-"""Exploration planner of 4CNet-E (paper Section IV.C): frontiers, Eq. 15-17 utility,
+"""Exploration planners of 4CNet-E (paper Section IV.C): frontiers, goal utilities,
 energy-optimal grid paths, elastic-band control and the per-robot decentralized policy.
 
-Works on numpy arrays only (no MuJoCo), so it runs on a real robot's maps.
+Works on numpy arrays only (no MuJoCo), so it runs on a real robot's maps. Modules:
+
+- `planner.base`: the `Planner` protocol a trial and the robot stack drive.
+- `planner.registry`: `PLANNERS`, planners by name; `planner.catalog`: the core factories
+  (``visibility``, ``paper``, ``nearest-frontier``).
+- `planner.config`: `PlannerConfig` and its groups (utility, territory, navigation).
+- `planner.belief`: the `Belief` a robot plans on and the Dijkstra `CostField` on it.
+- `planner.policy`: `ExplorationPolicy`, goal keeping and path following for every core
+  planner; `planner.goals`: candidates and the `Utility` interface; the utilities:
+  `planner.paper` (Eq. 15-17), `planner.visibility` (with `planner.lineofsight` and
+  `planner.lanes`), `planner.nearest`; `planner.territory`: the team's split of the world.
+- `planner.frontiers`, `planner.elastic_band`: frontier detection and the local planner.
+
+Importing this package imports nothing else, so listing the registered planners stays cheap.
 """
-
-from planner.config import WEIGHT_PRESETS, PlannerConfig
-from planner.elastic_band import ElasticBand, deform_band, resample_path, wrap_angle
-from planner.frontiers import (
-    Frontier,
-    find_frontiers,
-    frontier_labels,
-    frontier_mask,
-    reachable_goal,
-)
-from planner.policy import ExplorationPolicy
-from planner.utility import (
-    Belief,
-    Candidate,
-    CostField,
-    cost_field,
-    evaluate_frontiers,
-    evaluate_goal,
-    information_gain,
-)
-from testbed.core.grid import (
-    GridPath,
-    astar,
-    build_graph,
-    costs_from,
-    grid_path,
-    inflate_obstacles,
-    path_to,
-)
-
-__all__ = [
-    "WEIGHT_PRESETS",
-    "Belief",
-    "Candidate",
-    "CostField",
-    "ElasticBand",
-    "ExplorationPolicy",
-    "Frontier",
-    "GridPath",
-    "PlannerConfig",
-    "astar",
-    "build_graph",
-    "cost_field",
-    "costs_from",
-    "deform_band",
-    "evaluate_frontiers",
-    "evaluate_goal",
-    "find_frontiers",
-    "frontier_labels",
-    "frontier_mask",
-    "grid_path",
-    "inflate_obstacles",
-    "information_gain",
-    "path_to",
-    "reachable_goal",
-    "resample_path",
-    "wrap_angle",
-]

@@ -19,15 +19,13 @@ import math
 
 import numpy as np
 
-from planner.config import PlannerConfig
+from planner.config import NavigationConfig
 
 # Jackal body (508 x 430 mm) seen from its centre, plus a few centimetres of margin.
 # m, half-width of the lane the body sweeps. The wheel spheres (r 0.098 m at y = 0.188 m)
-# reach 0.286 m, so a point beside a front wheel is outside it: seen once, the robot drove on
-# at full speed, the wheel climbed the obstacle's flank and it rolled over (the trial now
-# detects that: SimConfig.tip_angle). 0.30 instead made a robot sliding along a hedge back
-# off forever, since a point beside the body counts as ahead of the bumper; the fix needs a
-# footprint model of the body, not a wider lane.
+# reach 0.286 m, so a point beside a front wheel lies outside the lane (the stall guard
+# covers that case). A lane of 0.30 m makes a robot sliding along a hedge back off forever,
+# since a point beside the body then counts as ahead of the bumper.
 _HALF_WIDTH = 0.25
 _FRONT_EXTENT = 0.30  # m, centre to front bumper
 _BACKOFF_SPEED = 0.15  # m/s, reversing speed when blocked ahead
@@ -105,7 +103,7 @@ def repulsion(nodes: np.ndarray, obstacle_xy: np.ndarray, influence: float) -> n
 
 
 def deform_band(
-    nodes: np.ndarray, obstacle_xy: np.ndarray, config: PlannerConfig, fix_end: bool = True
+    nodes: np.ndarray, obstacle_xy: np.ndarray, config: NavigationConfig, fix_end: bool = True
 ) -> np.ndarray:
     """Return the band ``[N, 2]`` (m) after `config.band_iterations` deformation steps.
 
@@ -156,7 +154,7 @@ def body_frame(points: np.ndarray, x: float, y: float, yaw: float) -> tuple[np.n
 class ElasticBand:
     """Elastic-band deformation of the global path plus a (v, omega) tracking controller."""
 
-    def __init__(self, config: PlannerConfig) -> None:
+    def __init__(self, config: NavigationConfig) -> None:
         self.config = config
 
     def update(

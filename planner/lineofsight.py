@@ -1,10 +1,10 @@
 """What a robot's LiDAR would newly see along a path: line-of-sight ray casting on a belief.
 
-The information gain of the ``visibility`` utility (MapEx-style, Ho et al. 2025): from
-viewpoints sampled along a candidate path and at its goal, every cell within the sensing
-range whose line of sight is not blocked by a believed obstacle is seen; the gain is the sum
-of a per-cell weight (unobserved x traversability x uncertainty, teammate-covered cells
-discounted) over the union of the cells seen, in square metres. Predicted obstacles occlude,
+The information gain of the ``visibility`` utility (`planner.visibility`; MapEx-style, Ho et
+al. 2025): from viewpoints sampled along a candidate path and at its goal, every cell within
+the sensing range whose line of sight is not blocked by a believed obstacle is seen; the gain
+is the sum of a per-cell weight (unobserved x traversability x uncertainty, teammate-covered
+cells discounted) over the union of the cells seen, in square metres. Predicted obstacles occlude,
 so a better map gives a better estimate of what a path reveals.
 
 Lines of sight come from one table per sensing radius: for every cell offset in the disc, the
@@ -174,8 +174,6 @@ class SweepGain:
         self._positive = self.weights > 0
         self._flat = self.weights.ravel()
         self._cache: dict[int, np.ndarray] = {}
-        self.potential: np.ndarray | None = None
-        """Optional ``[H, W]`` potential of each goal cell (`planner.utility.potential_map`)."""
 
     def seen_from(self, cell: tuple[int, int]) -> np.ndarray:
         """Return flat indices of positive-weight cells visible from `cell` (cached)."""

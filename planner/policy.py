@@ -1,8 +1,10 @@
-"""Per-robot decentralized exploration policy: frontier choice, goal keeping, path following.
+"""Per-robot decentralized exploration policy: goal choice, goal keeping, path following.
 
-Each robot owns one `ExplorationPolicy`. Every planning cycle `plan` detects frontiers on the
-robot's belief, scores them with Eq. 15 from one Dijkstra run and picks the best affordable
-one; every control tick `control` follows the chosen path with the elastic band.
+Each robot owns one `ExplorationPolicy`, the `planner.base.Planner` of every core planner;
+what tells the planners apart is its `Utility` (`planner.goals`). Every planning cycle `plan`
+detects frontiers on the robot's belief, prices every cell with one Dijkstra run and picks
+the best candidate of the utility; every control tick `control` follows the chosen path with
+the elastic band.
 
 A held goal is kept (its path refreshed from the robot's current cell on the new belief)
 unless it is reached, becomes unreachable or unaffordable, or the best new candidate beats
@@ -18,38 +20,23 @@ import math
 
 import numpy as np
 
+from planner.belief import Belief, cost_field
 from planner.config import PlannerConfig
 from planner.elastic_band import _BACKOFF_SPEED, ElasticBand, body_frame
 from planner.frontiers import find_frontiers
-from planner.utility import (
-    Belief,
-    Candidate,
-    cost_field,
-    evaluate_frontiers,
-    evaluate_goal,
-    evaluate_lane,
-    sweep_gain,
-)
+from planner.goals import Candidate, Utility
 from testbed.core.grid import inflate_obstacles
 from testbed.core.maps import GridMap
 
 _PROGRESS_WINDOW = 30  # path points searched ahead of the last progress index per tick
 _PROGRESS_STEP = 0.2  # m closer to the goal that counts as progress for the stuck timer
 _GIVE_UP_RADIUS = 0.3  # m a robot must move from its anchor to reset the give-up timer
-# s a back-off (the band's answer to a point at the bumper) is held once begun: a robot that
-# backed off one tick and turned a little used to see its lane clear, drive on at full speed
-# with the obstacle at its wheel and back off again, tick after tick, until the wheel climbed
-# a trunk and it rolled over (seen twice in 30 m trials). Held, it backs off 7.5 cm first.
-_BACKOFF_HOLD = 0.5
-# rad the body may tilt more within one control tick while driving forward before the robot
-# backs off straight: a wheel climbing an obstacle beside the lane (which the bumper lane
-# does not see) tilts the body 5-7 degrees per 0.1 s tick; driving over terrain, under 1.
-_TILT_RISE = math.radians(3.0)
+_BACKOFF_HOLD = 0.5  # s a stall guard's straight back-off lasts (7.5 cm at 0.15 m/s)
 # `stall_guard`: a tick stalls when the robot commanded at least _STALL_MIN_V forward and the
 # body advanced less than _STALL_SHARE of it, with a scan point within robot_radius +
 # _STALL_MARGIN; _STALL_TICKS stalled ticks in a row back it off. Accelerating from rest or out
-# of a turn gives single stalled ticks (session 21's traces); pushing against a trunk beside
-# the lane gives runs of 2-10 at 0.2-0.3 m/s before the wheel climbs it.
+# of a turn gives single stalled ticks; pushing against a trunk beside the lane gives runs of
+# 2-10 at 0.2-0.3 m/s before the wheel climbs it.
 _STALL_MIN_V = 0.5
 _STALL_SHARE = 0.4
 _STALL_MARGIN = 0.1
@@ -103,18 +90,28 @@ def _near_segment(points: np.ndarray, a: np.ndarray, b: np.ndarray, radius: floa
 def clear_observed(belief: Belief, radius: float) -> np.ndarray:
     """Return bool ``[H, W]``: observed cells farther than `radius` metres from every
     observed obstacle. Predicted cells never count, so the mask is the same whatever the
-    predictor filled in (`PlannerConfig.lookahead_observed`)."""
+    predictor filled in (`NavigationConfig.lookahead_observed`)."""
     observed = np.asarray(belief.observed, dtype=bool)
     seen_obstacles = observed & belief.obstacles
     return observed & ~inflate_obstacles(seen_obstacles, radius / belief.resolution)
 
 
 class ExplorationPolicy:
-    """One robot's exploration policy: goal selection (Eq. 15-17) and elastic-band control."""
+    """One robot's exploration policy: goal selection by `utility` and elastic-band control.
 
-    def __init__(self, config: PlannerConfig | None = None) -> None:
+    `utility` scores the goals (`planner.paper.PaperUtility`, `planner.visibility
+    .VisibilityUtility`, `planner.nearest.NearestFrontier`); None is the visibility utility.
+    """
+
+    def __init__(self, config: PlannerConfig | None = None, utility: Utility | None = None) -> None:
         self.config = config or PlannerConfig()
-        self.band = ElasticBand(self.config)
+        if utility is None:
+            from planner.visibility import VisibilityUtility
+
+            utility = VisibilityUtility(self.config)
+        self.utility = utility
+        self.nav = self.config.navigation
+        self.band = ElasticBand(self.nav)
         self._goal: Candidate | None = None
         self._goal_xy: np.ndarray | None = None
         self._path_xy = np.zeros((0, 2))
@@ -123,9 +120,7 @@ class ExplorationPolicy:
         self._via_index: int | None = None  # path index of a lane sweep's entry, not passed
         self._backoff = 0.0  # s left of a held back-off
         self._backoff_cmd = (0.0, 0.0)
-        self._last_tilt: float | None = None
         self._last_v = 0.0
-        self._tilt_backoffs = 0
         self._last_pose: tuple[float, float, float] | None = None
         self._stall_ticks = 0
         self._stall_backoffs = 0
@@ -183,15 +178,31 @@ class ExplorationPolicy:
 
     @property
     def gave_up(self) -> bool:
-        """Return True once the robot gave up (`PlannerConfig.give_up_time`); it stays done
-        and plans nothing more."""
+        """Return True once the robot gave up (`NavigationConfig.give_up_time`); it stays
+        done and plans nothing more."""
         return self._gave_up
 
     @property
     def done(self) -> bool:
-        """Return True once a planning cycle found no reachable, affordable frontier, or the
-        robot gave up (`gave_up`)."""
+        """Return True once a planning cycle found no candidate goal, or the robot gave up
+        (`gave_up`)."""
         return self._done or self._gave_up
+
+    @property
+    def stall_backoffs(self) -> int:
+        """Return how many times the stall guard backed the robot off (`stall_guard`)."""
+        return self._stall_backoffs
+
+    def stats(self) -> dict[str, int | float | bool]:
+        """Return the counts the trial summary reports per robot: goals reached and
+        abandoned, the energy spent on abandoned goals, stall back-offs, whether it gave up."""
+        return {
+            "energy_abandoned_goals": self._energy_abandoned,
+            "goals_reached": len(self._reached) - self._abandoned,
+            "goals_abandoned": self._abandoned,
+            "stall_backoffs": self._stall_backoffs,
+            "gave_up": self._gave_up,
+        }
 
     def plan(
         self,
@@ -207,7 +218,6 @@ class ExplorationPolicy:
         cfg = self.config
         if self._gave_up:
             return None
-        belief = belief.with_reach(cfg.predicted_reach)  # the config's overrides the belief's
         robot_xy = np.asarray(pose_xy_yaw[:2], dtype=np.float64)
         if self._pending_abandon is not None and energy_left is not None:
             self._energy_abandoned += max(0.0, self._pending_abandon - float(energy_left))
@@ -219,45 +229,17 @@ class ExplorationPolicy:
         rows, cols = belief.shape
         start = belief.grid.world_to_cell(robot_xy)
         start = (int(np.clip(start[0], 0, rows - 1)), int(np.clip(start[1], 0, cols - 1)))
-        sweeping = cfg.utility == "visibility"
-        field = cost_field(belief, start, cfg, energy_left)
-        if cfg.lookahead_observed is not None:
-            self._clear_seen = clear_observed(belief, cfg.robot_radius)
+        field = cost_field(belief, start, cfg, self.utility.limit(energy_left))
+        if self.nav.lookahead_observed is not None:
+            self._clear_seen = clear_observed(belief, self.nav.robot_radius)
             self._clear_grid = belief.grid
-        sweep = sweep_gain(belief, cfg, energy_left) if sweeping else None
-        frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
-        skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
-        candidates = evaluate_frontiers(
-            belief, frontiers, start, cfg, energy_left, field, skip, sweep, best_only=True
+        cycle = self.utility.cycle(belief, field, energy_left)
+        frontiers = find_frontiers(
+            belief.observed, belief.obstacles, cfg.utility.min_frontier_size
         )
-        held = None
-        if self._goal is not None and self._goal.lane is not None and sweeping:
-            along = 1 - self._goal.lane[0]
-            held = evaluate_lane(
-                belief,
-                field,
-                self._goal.lane,
-                int(self._goal.via[along]),
-                int(self._goal.goal[along]),
-                cfg,
-                sweep,
-                energy_left,
-            )
-            if held is not None and tuple(held.goal) != tuple(self._goal.goal):
-                held = None  # the lane is cut short of the held goal: choose afresh
-        elif self._goal is not None:
-            held = evaluate_goal(
-                belief,
-                field,
-                self._goal.goal,
-                cfg,
-                self._goal.frontier_size,
-                sweep=sweep,
-                energy_left=energy_left,
-            )
-            budget = math.inf if energy_left is None else energy_left
-            if held is not None and (held.info <= 0 if sweeping else held.cost > budget):
-                held = None
+        skip = np.concatenate([self.reached_xy, robot_xy[None, :]])
+        candidates = cycle.candidates(frontiers, skip)
+        held = None if self._goal is None else cycle.held(self._goal)
         choice = self._choose(held, candidates)
         if choice is None:
             self._clear_goal()
@@ -266,16 +248,6 @@ class ExplorationPolicy:
         self._done = False
         self._set_goal(choice, belief)
         return choice
-
-    @property
-    def tilt_backoffs(self) -> int:
-        """Return how many times the tilt guard backed the robot off (`control`'s tilt)."""
-        return self._tilt_backoffs
-
-    @property
-    def stall_backoffs(self) -> int:
-        """Return how many times the stall guard backed the robot off (`stall_guard`)."""
-        return self._stall_backoffs
 
     def control(
         self,
@@ -294,12 +266,10 @@ class ExplorationPolicy:
         approached by less than 0.2 m within `stuck_timeout` is abandoned: it is remembered
         like a reached goal so it is not chosen again, and the next planning cycle picks
         another. `tilt` is the body's tilt from upright in radians (IMU or odometry
-        orientation), None when unknown: if it rose by more than 3 degrees since the last tick
-        while the robot drove forward, a wheel is climbing something, and the robot backs off
-        straight for half a second.
+        orientation), None when unknown; this policy does not read it.
         """
-        v, omega = self._control(pose, obstacle_xy, dt, teammate_xy, tilt)
-        self._last_tilt, self._last_v = tilt, v
+        v, omega = self._control(pose, obstacle_xy, dt, teammate_xy)
+        self._last_v = v
         self._last_pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         return v, omega
 
@@ -317,7 +287,7 @@ class ExplorationPolicy:
         points = np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2)
         near = points.shape[0] > 0 and float(
             np.min(np.hypot(points[:, 0] - pose[0], points[:, 1] - pose[1]))
-        ) < self.config.robot_radius + _STALL_MARGIN
+        ) < self.nav.robot_radius + _STALL_MARGIN
         if near and advance < _STALL_SHARE * self._last_v:
             self._stall_ticks += 1
         else:
@@ -333,7 +303,6 @@ class ExplorationPolicy:
         obstacle_xy: np.ndarray,
         dt: float,
         teammate_xy: np.ndarray | None,
-        tilt: float | None,
     ) -> tuple[float, float]:
         if self._goal_xy is None or self._path_xy.shape[0] == 0:
             self._band_xy = np.zeros((0, 2))
@@ -342,7 +311,7 @@ class ExplorationPolicy:
             obstacle_xy = np.concatenate(
                 [
                     np.asarray(obstacle_xy, dtype=np.float64).reshape(-1, 2),
-                    teammate_points(teammate_xy, self.config.teammate_body),
+                    teammate_points(teammate_xy, self.nav.teammate_body),
                 ]
             )
         robot_xy = np.asarray(pose[:2], dtype=np.float64)
@@ -359,7 +328,7 @@ class ExplorationPolicy:
             self._best_gap, self._stalled = gap, 0.0
         else:
             self._stalled += dt
-        if self._stalled > self.config.stuck_timeout:
+        if self._stalled > self.nav.stuck_timeout:
             self._reached.append(self._goal_xy.copy())
             self._abandoned += 1
             self._pending_abandon = self._goal_energy
@@ -378,17 +347,7 @@ class ExplorationPolicy:
         if remaining.shape[0] == 0:
             remaining = self._path_xy[-1:]
         self._band_xy = self.band.update(remaining, pose, obstacle_xy)
-        climbing = (
-            self.config.roll_guard
-            and tilt is not None
-            and self._last_tilt is not None
-            and self._last_v > 0.0
-            and tilt - self._last_tilt > _TILT_RISE
-        )
-        if climbing:
-            self._tilt_backoffs += 1
-            self._backoff, self._backoff_cmd = _BACKOFF_HOLD, (-_BACKOFF_SPEED, 0.0)
-        if self.config.stall_guard and self._backoff <= 0.0 and self._stalled_tick(
+        if self.nav.stall_guard and self._backoff <= 0.0 and self._stalled_tick(
             pose, obstacle_xy, dt
         ):
             self._stall_backoffs += 1
@@ -399,10 +358,7 @@ class ExplorationPolicy:
             self._backoff -= dt
             return self._backoff_cmd
         reach = self._lookahead(pose, obstacle_xy)
-        v, omega = self.band.command(pose, self._band_xy, obstacle_xy, reach)
-        if v < 0.0 and self.config.roll_guard:
-            self._backoff, self._backoff_cmd = _BACKOFF_HOLD - dt, (v, 0.0)
-        return v, omega
+        return self.band.command(pose, self._band_xy, obstacle_xy, reach)
 
     def _lookahead(
         self, pose: tuple[float, float, float], obstacle_xy: np.ndarray | None = None
@@ -410,10 +366,9 @@ class ExplorationPolicy:
         """Return `lookahead_observed` when the straight line to the band point that far
         ahead crosses only clear observed cells (`clear_observed`) and passes every point of
         `obstacle_xy` ``[M, 2]`` (the latest scan's, m) by more than `robot_radius`, else None
-        (the config's `lookahead`). The scan catches what the last plan's map had not
-        (session 20: without it, robots in the garden worlds clipped obstacles, 10 roll-overs
-        in Table II's 324 trials against 2)."""
-        far = self.config.lookahead_observed
+        (the config's `lookahead`). The scan catches obstacles the last plan's map had not
+        seen."""
+        far = self.nav.lookahead_observed
         grid = self._clear_grid
         if far is None or self._clear_seen is None or grid is None or self._band_xy.shape[0] < 2:
             return None
@@ -431,14 +386,14 @@ class ExplorationPolicy:
         if not bool(self._clear_seen[cells[:, 0], cells[:, 1]].all()):
             return None
         if obstacle_xy is not None and _near_segment(
-            obstacle_xy, robot, target, self.config.robot_radius
+            obstacle_xy, robot, target, self.nav.robot_radius
         ):
             return None
         return far
 
     def _held_in_place(self, robot_xy: np.ndarray, dt: float) -> bool:
         """Advance the give-up timer; return True once it passes `give_up_time`."""
-        limit = self.config.give_up_time
+        limit = self.nav.give_up_time
         if limit is None:
             return False
         if self._anchor is None or math.hypot(*(robot_xy - self._anchor)) > _GIVE_UP_RADIUS:
@@ -454,7 +409,7 @@ class ExplorationPolicy:
             return best
         if best is None:
             return held
-        margin = self.config.replan_improvement * abs(held.utility)
+        margin = self.config.utility.replan_improvement * abs(held.utility)
         return best if best.utility > held.utility + margin else held
 
     def _set_goal(self, candidate: Candidate, belief: Belief) -> None:
@@ -485,4 +440,4 @@ class ExplorationPolicy:
 
     def _within(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Return whether world points `a` and `b` are within `goal_tolerance` metres."""
-        return bool(math.hypot(*(np.asarray(a) - np.asarray(b))) <= self.config.goal_tolerance)
+        return bool(math.hypot(*(np.asarray(a) - np.asarray(b))) <= self.nav.goal_tolerance)

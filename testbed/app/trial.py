@@ -15,12 +15,16 @@ from typing import Any, Literal
 
 import numpy as np
 
+from planner.base import STATS, Planner
+from planner.belief import belief_from
 from planner.config import PlannerConfig
-from planner.policy import ExplorationPolicy
-from planner.utility import Belief, territory_masks
+from planner.registry import DEFAULT, PLANNERS
+from planner.territory import team_territories
 from predictor import metrics, registry
 from testbed.core.config import ConfigError, check_choice, check_range, to_dict
+from testbed.core.plugins import Context
 from testbed.core.runio import SUMMARY, MetricsLog, StagedRun, write_json_atomic
+from testbed.world.presets import world_names
 from testbed.world.sim import SimConfig, TeamSim
 from testbed.world.starts import LAYOUTS, start_poses
 from testbed.world.terrain import TerrainConfig, cached_terrain
@@ -35,7 +39,7 @@ class TrialConfig:
     study: str = "default"
     """Study name: the run folder is runs/out/<study>/<trial-id>/."""
     world: str = "sparse"
-    """World preset name (a TOML file in runs/worlds/, merged beneath the other fields by
+    """World preset name (a TOML file in assets/worlds/, merged beneath the other fields by
     `testbed.app.worlds.trial_config`); recorded in the trial id."""
     seed: int = 0
     """Trial seed: terrain, starts, sensing noise and radio dropout all derive from it."""
@@ -48,16 +52,17 @@ class TrialConfig:
     budget_energy: float | None = None
     """Explicit per-robot energy budget (Eq. 1 units), overriding `budget`; None = use level."""
     predictor: str = "4cnet"
-    """Map predictor by name: 4cnet (shipped weights: CMTP encoder, the fine-tuned map
-    network, CN), 4cnet-nocn, 4cnet-base (the map network before fine-tuning), 4cnet-cm
-    (with the consistency MPN), 4cnet-paper, unet-reg, aem, taem, npe, oracle, inpaint,
-    inpaint-ns, db (`predictor.registry.names()` lists them all)."""
+    """Map predictor by name (`fourcnet predictors` lists the installed ones); recorded in
+    the trial id."""
+    planner: str = DEFAULT
+    """Exploration planner by name: visibility (the gain the LiDAR would newly see per unit
+    of energy), paper (Eq. 15-17), nearest-frontier (Yamauchi's nearest reachable frontier);
+    `fourcnet planners` lists the installed ones. Recorded in the trial id unless it is
+    visibility."""
     max_time: float = 600.0
     """Simulated seconds after which the trial stops even if budgets remain."""
     plan_period: float = 2.0
-    """Seconds between planning cycles (predictor call + frontier choice) per robot. 2 s since
-    session 7 (1 s before): the same coverage within 0.6 points for npe and oracle at 15 and
-    30 m on hilly-garden (n = 6-12), at 60-70 % of the wall time (docs/results.md)."""
+    """Seconds between planning cycles (predictor call + goal choice) per robot."""
     log_period: float = 1.0
     """Seconds between map images and metrics rows in the recording and metrics.jsonl."""
     record: bool = True
@@ -70,8 +75,8 @@ class TrialConfig:
     """The generated world."""
     sim: SimConfig = SimConfig()
     """Physics, sensing, mapping, energy and radio."""
-    planner: PlannerConfig = PlannerConfig()
-    """Frontier utility, A* and the elastic band."""
+    planning: PlannerConfig = PlannerConfig()
+    """The planner's parameters: energy model, goal utility, territories and navigation."""
 
     def __post_init__(self) -> None:
         n = type(self).__name__
@@ -86,22 +91,41 @@ class TrialConfig:
         check_range(n, "log_period", self.log_period, 0.05, 600.0)
         if not self.study or "/" in self.study or self.study.startswith("."):
             raise ConfigError(f"{n}.study = {self.study!r}; use a plain folder name")
-        from testbed.app.worlds import world_names
-
         check_choice(n, "world", self.world, world_names())
         if self.predictor not in registry.names():
             raise ConfigError(
                 f"{n}.predictor = {self.predictor!r}; choose one of {', '.join(registry.names())}"
             )
+        if self.planner not in PLANNERS.names():
+            raise ConfigError(f"{n}.planner: {PLANNERS.unknown(self.planner)}")
 
     @property
     def trial_id(self) -> str:
-        """Return the run folder name: method, world and size, team, layout, budget and seed."""
+        """Return the run folder name: method, world and size, team, layout, budget and seed,
+        then ``__p-<planner>`` for a planner other than the default."""
         size = "x".join(f"{v:g}" for v in self.terrain.size)
+        planner = "" if self.planner == DEFAULT else f"__p-{self.planner}"
         return (
             f"{self.predictor}__{self.world}-{size}__r{self.robots}__{self.layout}__"
-            f"{self.budget}__s{self.seed}"
+            f"{self.budget}__s{self.seed}{planner}"
         )
+
+
+def planning_config(cfg: TrialConfig) -> PlannerConfig:
+    """Return the `PlannerConfig` the planners of `cfg` get: its own, with the visibility
+    gain's sensing range set to the LiDAR's when it is None."""
+    planning = cfg.planning
+    if planning.utility.sensor_range is None:
+        utility = dataclasses.replace(planning.utility, sensor_range=cfg.sim.lidar_range)
+        planning = dataclasses.replace(planning, utility=utility)
+    return planning
+
+
+def make_planner(cfg: TrialConfig, resolution: float) -> Planner:
+    """Return one robot's planner of `cfg` (`TrialConfig.planner` built by its registered
+    factory from `planning_config`), on a map of `resolution` metres per cell."""
+    ctx = Context(config=planning_config(cfg), seed=cfg.seed, resolution=resolution)
+    return PLANNERS.make(cfg.planner, ctx)
 
 
 def budget_for(cfg: TrialConfig) -> float:
@@ -163,17 +187,11 @@ class Trial:
         self.starts = start_poses(self.terrain.grid, cfg.robots, cfg.layout, start_rng)
         self.budget = budget_for(cfg)
         self.sim = TeamSim(self.terrain, self.starts, cfg.sim, [self.budget] * cfg.robots, cfg.seed)
-        planner_cfg = cfg.planner
-        if planner_cfg.sensor_range is None:
-            planner_cfg = dataclasses.replace(planner_cfg, sensor_range=cfg.sim.lidar_range)
-        self.planner_config = planner_cfg
-        self.policies = [ExplorationPolicy(planner_cfg) for _ in range(cfg.robots)]
         g = self.terrain.grid
+        self.planners = [make_planner(cfg, g.resolution) for _ in range(cfg.robots)]
         starts_xy = np.array([p[:2] for p in self.starts])
-        self.territories: list[np.ndarray | None] = (
-            territory_masks(g, starts_xy, balanced=planner_cfg.territory == "balanced")
-            if planner_cfg.territory != "none" and cfg.robots > 1
-            else [None] * cfg.robots
+        self.territories: list[np.ndarray | None] = team_territories(
+            g, starts_xy, cfg.planning.territory.mode
         )
         self.predictor = registry.make(
             cfg.predictor,
@@ -204,31 +222,17 @@ class Trial:
         sim.timers.add("prediction", t1 - t0)
         g = self.terrain.grid
         for k, i in enumerate(active):
-            conf = None if pred.confidence is None else pred.confidence[k]
-            oprob = None if pred.obstacle_prob is None else pred.obstacle_prob[k]
-            belief = Belief(
-                image=pred.image[k],
-                observed=mask[k],
-                resolution=g.resolution,
-                origin=g.origin,
-                confidence=conf,
-                obstacle_prob=oprob,
-                threshold=pred.threshold,
-                obstacle_reach=pred.obstacle_reach,
-                z_max=g.z_max,
-                trajectories=traj[k],
-                territory=self.territories[i],
-            )
+            belief = belief_from(pred, k, g, mask[k], traj[k], self.territories[i])
             # Log the confidence the planner used: uniform (0) on predicted cells without a CN.
             self.last_prediction[i] = (pred.image[k], 1.0 - belief.uncertainty())
             pose = sim.world.pose(i)
-            self.policies[i].plan(belief, (pose[0], pose[1], pose[3]), sim.energy[i].left)
+            self.planners[i].plan(belief, (pose[0], pose[1], pose[3]), sim.energy[i].left)
         sim.timers.add("planning", time.perf_counter() - t1)
         self.plan_calls += 1
 
     def _finished(self) -> bool:
         sim = self.sim
-        return all(sim.energy[i].exhausted or self.policies[i].done for i in range(sim.n))
+        return all(sim.energy[i].exhausted or self.planners[i].done for i in range(sim.n))
 
     def run(self, progress: bool = False, overwrite: bool = False) -> dict[str, Any]:
         """Run to completion; return the summary (also written to summary.json, last).
@@ -265,7 +269,7 @@ class Trial:
             rec.log_world(self.terrain.grid)
         dt = 1.0 / cfg.sim.control_rate
         plan_every = max(1, int(round(cfg.plan_period / dt)))
-        body = self.planner_config.teammate_body
+        body = cfg.planning.navigation.teammate_body
         log_every = max(1, int(round(cfg.log_period / dt)))
         max_ticks = int(round(cfg.max_time / dt))
         bar = _progress(progress)
@@ -281,7 +285,7 @@ class Trial:
                 for i in range(sim.n):
                     pose = sim.world.pose(i)
                     points, mates = sim.scans[i].control_points(body)
-                    cmds[i] = self.policies[i].control(
+                    cmds[i] = self.planners[i].control(
                         (pose[0], pose[1], pose[3]),
                         points,
                         dt,
@@ -324,7 +328,7 @@ class Trial:
             rec.set_time(tick, sim.time)
             for i in range(sim.n):
                 name = f"robot{i}"
-                p = self.policies[i]
+                p = self.planners[i]
                 hits = sim.scans[i].hit_points()
                 rec.log_robot(
                     name,
@@ -381,6 +385,7 @@ class Trial:
         truth = self.terrain.grid.image()
         ecfg = self.cfg.sim.energy
         robots = []
+        stats = [{**STATS, **p.stats()} for p in self.planners]
         for i in range(sim.n):
             e = sim.energy[i]
             coverage = 100 * sim.maps[i].coverage()
@@ -391,7 +396,7 @@ class Trial:
                 "energy_budget": e.budget,
                 "coverage_per_energy": coverage / e.used if e.used > 0 else None,
                 "energy_climbing": ecfg.k * e.climbed,
-                "energy_abandoned_goals": self.policies[i].energy_abandoned,
+                "energy_abandoned_goals": stats[i]["energy_abandoned_goals"],
                 "energy_seen_ground": float(sim.energy_seen_ground[i]),
                 "distance": e.distance,
                 "climbed": e.climbed,
@@ -399,14 +404,15 @@ class Trial:
                 "robot_contact_ticks": int(sim.contacts[i, 1]),
                 "exchanges": int(sim.comms.exchanges[i]),
                 "points_received": int(sim.comms.points_received[i]),
-                "goals_reached": len(self.policies[i].reached_xy) - self.policies[i].abandoned,
-                "goals_abandoned": self.policies[i].abandoned,
-                "tilt_backoffs": self.policies[i].tilt_backoffs,
-                "stall_backoffs": self.policies[i].stall_backoffs,
-                "gave_up": self.policies[i].gave_up,
+                "goals_reached": stats[i]["goals_reached"],
+                "goals_abandoned": stats[i]["goals_abandoned"],
+                "tilt_backoffs": stats[i]["tilt_backoffs"],
+                "stall_backoffs": stats[i]["stall_backoffs"],
+                "gave_up": stats[i]["gave_up"],
                 "tipped_over": bool(sim.tipped[i]),
                 "tipped_at": float(sim.tipped_at[i]) if sim.tipped[i] else None,
             }
+            row.update({k: v for k, v in stats[i].items() if k not in row})
             pred = self.last_prediction[i]
             if pred is not None:
                 unobs = ~sim.maps[i].observed
@@ -424,6 +430,7 @@ class Trial:
             "trial_id": self.cfg.trial_id,
             "seed": self.cfg.seed,
             "predictor": self.cfg.predictor,
+            "planner": self.cfg.planner,
             "world": self.cfg.world,
             "team_coverage": team,
             "initial_coverage": self.initial_coverage,
@@ -435,7 +442,7 @@ class Trial:
             "energy": {
                 "distance": sum(ecfg.w * e.distance for e in sim.energy),
                 "climbing": sum(ecfg.k * e.climbed for e in sim.energy),
-                "abandoned_goals": sum(p.energy_abandoned for p in self.policies),
+                "abandoned_goals": sum(s["energy_abandoned_goals"] for s in stats),
                 "seen_ground": float(sim.energy_seen_ground.sum()),
             },
             "sim_time": sim.time,

@@ -97,12 +97,12 @@ class ScanFrame:
 
     def control_points(self, teammate_body: float) -> tuple[np.ndarray, np.ndarray | None]:
         """Return ``(obstacle points [k, 2], teammate points [j, 2] or None)`` for the local
-        controller (`PlannerConfig.teammate_body`).
+        controller (`NavigationConfig.teammate_body`).
 
         With `teammate_body` 0 the beams that hit robots are obstacle points like any other
-        (in beam order, the behaviour before session 12); otherwise they are passed apart,
-        for the policy to stand each for a teammate's body. The trial and the bridge's robot
-        stack both call this, so they steer on the same points.
+        (in beam order); otherwise they are passed apart, for the policy to stand each for a
+        teammate's body. The trial and the bridge's robot stack both call this, so they steer
+        on the same points.
         """
         if teammate_body <= 0.0:
             return self.points_xy((HIT_OBSTACLE, HIT_ROBOT)), None

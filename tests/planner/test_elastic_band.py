@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from planner.config import PlannerConfig
+from planner.config import NavigationConfig
 from planner.elastic_band import ElasticBand, repulsion, resample_path, wrap_angle
 
 
@@ -38,7 +38,7 @@ def test_resample_keeps_spacing_endpoints_and_horizon():
 
 
 def test_band_in_corridor_moves_off_the_wall_it_hugs():
-    cfg = PlannerConfig()
+    cfg = NavigationConfig()
     walls = corridor_walls()
     # The global path leaves the robot at the centre line and hugs the south wall at 0.2 m.
     path = np.array([[0.5, -0.4], [5.0, -0.4]])
@@ -52,7 +52,7 @@ def test_band_in_corridor_moves_off_the_wall_it_hugs():
 
 
 def test_band_endpoint_is_fixed_when_it_is_the_goal():
-    cfg = PlannerConfig()
+    cfg = NavigationConfig()
     walls = corridor_walls()
     path = np.array([[0.5, -0.4], [1.5, -0.4]])
     band = ElasticBand(cfg).update(path, (0.0, 0.0, 0.0), walls)
@@ -74,7 +74,7 @@ def test_repulsion_cancels_between_facing_walls_and_ignores_scan_density():
 
 
 def test_command_respects_limits_for_random_poses():
-    cfg = PlannerConfig(max_speed=0.8, max_yaw_rate=1.5)
+    cfg = NavigationConfig(max_speed=0.8, max_yaw_rate=1.5)
     eb = ElasticBand(cfg)
     rng = np.random.default_rng(0)
     obstacles = rng.uniform(-3, 3, size=(50, 2))
@@ -87,7 +87,7 @@ def test_command_respects_limits_for_random_poses():
 
 
 def test_blocked_ahead_backs_off_turning_away_from_the_blocking_side():
-    cfg = PlannerConfig()
+    cfg = NavigationConfig()
     band = np.stack([np.linspace(0, 3, 16), np.zeros(16)], axis=1)
     # An obstacle corner 0.25 m ahead, 0.15 m to the left of the centre line.
     v, omega = ElasticBand(cfg).command((0.0, 0.0, 0.0), band, np.array([[0.25, 0.15]]))
@@ -98,7 +98,7 @@ def test_blocked_ahead_backs_off_turning_away_from_the_blocking_side():
 
 
 def test_full_speed_when_aligned_and_clear():
-    cfg = PlannerConfig()
+    cfg = NavigationConfig()
     band = np.stack([np.linspace(0, 3, 16), np.zeros(16)], axis=1)
     v, omega = ElasticBand(cfg).command((0.0, 0.0, 0.0), band, np.zeros((0, 2)))
     assert v == pytest.approx(cfg.max_speed)
@@ -106,7 +106,7 @@ def test_full_speed_when_aligned_and_clear():
 
 
 def test_facing_away_turns_in_place():
-    cfg = PlannerConfig()
+    cfg = NavigationConfig()
     band = np.stack([np.linspace(0, 3, 16), np.zeros(16)], axis=1)
     v, omega = ElasticBand(cfg).command((0.0, 0.0, math.pi - 0.1), band, np.zeros((0, 2)))
     assert v < 0.05
@@ -115,7 +115,7 @@ def test_facing_away_turns_in_place():
 
 
 def test_obstacle_just_ahead_stops_and_nearby_one_slows():
-    cfg = PlannerConfig()
+    cfg = NavigationConfig()
     eb = ElasticBand(cfg)
     band = np.stack([np.linspace(0, 3, 16), np.zeros(16)], axis=1)
     v_block, _ = eb.command((0.0, 0.0, 0.0), band, np.array([[0.2, 0.05]]))
@@ -134,9 +134,9 @@ def test_wrap_angle():
 
 
 def test_a_point_nearly_touching_the_bumper_blocks_instead_of_creeping():
-    # Speed falls with clearance; a robot 2 cm short of a lane point used to creep at
-    # millimetres per second until it gave up. Within 3 cm it backs off.
-    cfg = PlannerConfig()
+    # Speed falls with clearance, so a robot 2 cm short of a lane point would creep at
+    # millimetres per second until it gave up. Within 3 cm it backs off instead.
+    cfg = NavigationConfig()
     band = np.stack([np.linspace(0, 3, 16), np.zeros(16)], axis=1)
     v, omega = ElasticBand(cfg).command((0.0, 0.0, 0.0), band, np.array([[0.32, -0.24]]))
     assert v == pytest.approx(-0.15) and omega > 0

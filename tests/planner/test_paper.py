@@ -1,4 +1,5 @@
-"""Eq. 15-17 frontier utility, checked against numbers worked out by hand."""
+"""Eq. 15-17 frontier utility (the ``paper`` planner), checked against numbers worked out by
+hand; the belief and its cost field."""
 
 from __future__ import annotations
 
@@ -8,10 +9,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-import planner.utility as utility
-from planner.config import PlannerConfig
+import planner.belief as belief_module
+from planner.belief import Belief, belief_from, cost_field
 from planner.frontiers import find_frontiers
-from planner.utility import Belief, cost_field, evaluate_frontiers, information_gain
+from planner.paper import PaperUtility, information_gain
+from planner.policy import ExplorationPolicy
+from tests.planner.helpers import candidates, config
 
 DIAG = math.hypot(7, 7)  # map diagonal in cells of the 7 x 7 case
 
@@ -33,8 +36,12 @@ def tiny_belief(confidence=True, obstacle_prob=None) -> Belief:
     return Belief(image, observed, resolution=1.0, confidence=conf, obstacle_prob=obstacle_prob)
 
 
-def tiny_config(**kw) -> PlannerConfig:
-    return PlannerConfig(utility="paper", robot_radius=0.0, info_radius=1.5, **kw)
+def tiny_config(**kw):
+    return config(robot_radius=0.0, info_radius=1.5, **kw)
+
+
+def evaluate_frontiers(belief, frontiers, start, cfg, energy_left=None, field=None):
+    return candidates("paper", belief, frontiers, start, cfg, energy_left, field)
 
 
 def test_hand_computed_utility_on_a_7x7_map():
@@ -95,7 +102,7 @@ def test_energy_budget_excludes_unaffordable_goals():
     (cand,) = evaluate_frontiers(belief, frontiers, (3, 0), cfg, energy_left=3.7)
     assert cand.goal == (3, 3)
     # Every frontier cell (column 3) costs at least 3 m + 2 x 0.3 m climbed = 3.6.
-    field = cost_field(belief, (3, 0), cfg, energy_left=3.5)
+    field = cost_field(belief, (3, 0), cfg, limit=3.5)
     assert np.isinf(field.cost[:, 3]).all() and np.isfinite(field.cost[3, 2])
 
 
@@ -108,17 +115,20 @@ def test_one_dijkstra_prices_all_frontiers(monkeypatch):
     frontiers = find_frontiers(observed, belief.obstacles, min_size=5)
     assert len(frontiers) == 2
     calls = []
-    real = utility.costs_from
+    real = belief_module.costs_from
 
     def counting(*args, **kwargs):
         calls.append(1)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(utility, "costs_from", counting)
-    cands = evaluate_frontiers(belief, frontiers, (10, 10), PlannerConfig(utility="paper"))
+    monkeypatch.setattr(belief_module, "costs_from", counting)
+    cands = evaluate_frontiers(belief, frontiers, (10, 10), config())
     assert len(calls) == 1
     assert len(cands) == 2
     assert [c.utility for c in cands] == sorted((c.utility for c in cands), reverse=True)
+    # A planning cycle of the policy runs Dijkstra once too.
+    ExplorationPolicy(config(), PaperUtility(config())).plan(belief, (1.05, 1.05, 0.0), 50.0)
+    assert len(calls) == 2
 
 
 def test_max_candidates_keeps_the_cheapest():
@@ -128,10 +138,8 @@ def test_max_candidates_keeps_the_cheapest():
     observed[10:20, 44:46] = False
     belief = Belief(np.zeros((30, 60), np.float32), observed, resolution=0.1)
     frontiers = find_frontiers(observed, belief.obstacles, min_size=5)
-    cfg = PlannerConfig(utility="paper", max_candidates=1, robot_radius=0.0)
-    everything = evaluate_frontiers(
-        belief, frontiers, (15, 30), PlannerConfig(utility="paper", robot_radius=0.0)
-    )
+    cfg = config(max_candidates=1, robot_radius=0.0)
+    everything = evaluate_frontiers(belief, frontiers, (15, 30), config(robot_radius=0.0))
     (cheapest,) = evaluate_frontiers(belief, frontiers, (15, 30), cfg)
     assert len(everything) > 1
     assert cheapest.cost == pytest.approx(min(c.cost for c in everything))
@@ -143,7 +151,7 @@ def test_robot_inside_the_inflation_margin_can_still_leave():
     observed = np.zeros((30, 30), dtype=bool)
     observed[:, :20] = True
     belief = Belief(image, observed, resolution=0.1)
-    cfg = PlannerConfig(robot_radius=0.25)
+    cfg = config(robot_radius=0.25)
     field = cost_field(belief, (15, 11), cfg)
     assert not field.blocked[15, 11] and field.blocked[15, 10]
     frontiers = find_frontiers(observed, belief.obstacles, min_size=5)
@@ -189,7 +197,7 @@ def test_predicted_walls_block_paths_only_when_asked(mode):
     observed = np.zeros((9, 9), dtype=bool)
     observed[:, :3] = True
     belief = Belief(image, observed, resolution=1.0)
-    cfg = PlannerConfig(robot_radius=0.0, predicted_obstacles=mode)
+    cfg = config(robot_radius=0.0, predicted_obstacles=mode)
     field = cost_field(belief, (2, 0), cfg)
     straight = field.cost[2, 8]
     if mode == "block":
@@ -200,45 +208,7 @@ def test_predicted_walls_block_paths_only_when_asked(mode):
         assert straight == pytest.approx(8.0 + cfg.climb_cost * 0.3, rel=1e-6)
     assert np.isinf(field.cost[4, 1])
     with pytest.raises(ValueError, match="predicted_obstacles"):
-        PlannerConfig(predicted_obstacles="ignore")
-
-
-def test_potential_map_sums_the_square_around_each_cell():
-    # Asserts: the potential of a cell is the weight (x cell area) in the square of the
-    # given half-side around it; cells beyond the map count zero.
-    w = np.zeros((7, 7))
-    w[0, 0], w[3, 3], w[6, 6] = 1.0, 2.0, 4.0
-    pot = utility.potential_map(w, 1.0, 0.25)
-    assert pot[3, 3] == pytest.approx(2.0 * 0.25)
-    assert pot[1, 1] == pytest.approx(1.0 * 0.25)  # (0, 0) is within one cell; (3, 3) is not
-    assert pot[2, 2] == pytest.approx(2.0 * 0.25)
-    assert pot[5, 5] == pytest.approx(4.0 * 0.25)
-    assert pot[0, 6] == 0.0
-
-
-def test_potential_weight_prefers_a_goal_beside_large_unseen_ground():
-    # 21 x 41 cells of 0.5 m, flat, no obstacles; the robot at (10, 5) has observed all but
-    # a 1 x 5-cell sliver just east of it (row 10, columns 8-12) and a block of columns
-    # 30-40 far east. Without the potential the sliver, close and cheap, wins on gain per
-    # energy; with potential_weight 1 a goal at the block wins, because much more unseen
-    # ground lies around it. (With rate_offset 0 the sliver's gain per energy is too high for
-    # any weight: the option was measured, and dropped, under rate_offset 0.3.)
-    observed = np.ones((21, 41), dtype=bool)
-    observed[10, 8:13] = False
-    observed[:, 30:] = False
-    belief = Belief(np.zeros((21, 41), np.float32), observed, resolution=0.5)
-    frontiers = find_frontiers(belief.observed, belief.obstacles, 1)
-    picks = {}
-    for w in (0.0, 1.0):
-        cfg = PlannerConfig(
-            robot_radius=0.0, potential_weight=w, deep_goals=False, lanes="off", rate_offset=0.3
-        )
-        best = evaluate_frontiers(belief, frontiers, (10, 5), cfg)[0]
-        picks[w] = best.goal
-    assert 7 <= picks[0.0][1] <= 13  # the sliver
-    assert picks[1.0][1] >= 29  # the block
-    with pytest.raises(ValueError, match="potential_weight"):
-        PlannerConfig(potential_weight=-1.0)
+        config(predicted_obstacles="ignore")
 
 
 def test_the_world_edge_is_inflated_like_an_obstacle():
@@ -247,7 +217,7 @@ def test_the_world_edge_is_inflated_like_an_obstacle():
     # between them, which the body (0.43 m wide) could not pass.
     image = np.zeros((30, 30), dtype=np.float32)
     observed = np.ones((30, 30), dtype=bool)
-    cfg = PlannerConfig(robot_radius=0.3)
+    cfg = config(robot_radius=0.3)
     field = cost_field(Belief(image, observed, resolution=0.1), (15, 15), cfg)
     assert np.isinf(field.cost[:3]).all() and np.isinf(field.cost[:, -3:]).all()
     assert np.isfinite(field.cost[3, 3:-3]).all()
@@ -257,47 +227,19 @@ def test_the_world_edge_is_inflated_like_an_obstacle():
     assert field.cost[3, 25] > straight + 1.0  # round the bush's north end instead
 
 
-def test_predicted_reach_drops_far_predicted_obstacles_only():
-    # Columns 0-3 observed (1 m cells); predicted obstacles at 1 m and 3 m from them.
-    heights = np.minimum(np.arange(7) * 0.1, 0.3)
-    image = np.tile(0.6 * heights / 0.3, (7, 1)).astype(np.float32)
-    image[2, 4] = 1.0  # 1 m from the observed column 3
-    image[5, 6] = 1.0  # 3 m from it
-    image[0, 1] = 1.0  # an observed obstacle
-    observed = np.zeros((7, 7), dtype=bool)
-    observed[:, :4] = True
-    prob = np.where(image > 0.8, 0.9, 0.1)
-    full = Belief(image, observed, resolution=1.0, obstacle_prob=prob)
-    near = full.with_reach(1.5)
-    assert full.with_reach(None) is full
-    assert full.obstacles[2, 4] and full.obstacles[5, 6]
-    assert near.obstacles[2, 4] and near.obstacles[0, 1]
-    assert not near.obstacles[5, 6]
-    # The dropped cell is free ground at the mean observed terrain height (NPE's fill), not
-    # an obstacle's z_max, so a path across it is not charged a climb.
-    ground = observed & (image <= 0.8)
-    fill = float((np.clip(image / 0.6, 0, 1) * 0.3)[ground].mean())
-    assert near.heights[5, 6] == pytest.approx(fill, abs=1e-6)
-    assert near.traversability()[5, 6] == pytest.approx(1.0)
-    assert near.traversability()[2, 4] == pytest.approx(0.1)
-    assert not full.with_reach(0.0).obstacles[:, 4:].any()
-    with pytest.raises(ValueError, match="obstacle_reach"):
-        Belief(image, observed, resolution=1.0, obstacle_reach=-1.0)
+def test_belief_from_reads_one_robot_of_a_batched_prediction():
+    from types import SimpleNamespace
 
+    from testbed.core.maps import GridMap
 
-def test_policy_plans_on_the_reach_limited_belief():
-    from planner.policy import ExplorationPolicy
-
-    # 8 x 8 m at 0.25 m: the west 2 m observed flat, a predicted wall 0.75-1 m east of it.
-    image = np.full((32, 32), 0.3, dtype=np.float32)
-    observed = np.zeros((32, 32), dtype=bool)
-    observed[:, :8] = True
-    image[:, 10:12] = 1.0
-    belief = Belief(image, observed, resolution=0.25)
-    pose = (1.0, 4.0, 0.0)
-    walled = ExplorationPolicy(PlannerConfig(robot_radius=0.0)).plan(belief, pose, 40.0)
-    reach = ExplorationPolicy(PlannerConfig(robot_radius=0.0, predicted_reach=0.5))
-    opened = reach.plan(belief, pose, 40.0)
-    # Beyond the reach the wall is free ground: what lies behind it is worth seeing again.
-    assert walled is not None and opened is not None
-    assert opened.info > walled.info
+    grid = GridMap(np.zeros((6, 5), np.float32), np.zeros((6, 5), bool), 0.2, (1.0, -2.0))
+    image = np.stack([np.full((6, 5), v, np.float32) for v in (0.1, 0.2)])
+    conf = np.stack([np.full((6, 5), v) for v in (0.3, 0.4)])
+    observed = np.zeros((6, 5), bool)
+    traj = np.ones((6, 5), np.float32)
+    pred = SimpleNamespace(image=image, confidence=conf, obstacle_prob=None, threshold=0.7)
+    belief = belief_from(pred, 1, grid, observed, traj)
+    assert belief.image[0, 0] == pytest.approx(0.2) and belief.confidence[0, 0] == 0.4
+    assert (belief.resolution, belief.origin, belief.threshold) == (0.2, (1.0, -2.0), 0.7)
+    assert belief.obstacle_prob is None and belief.territory is None
+    assert belief.trajectories is traj and belief.z_max == grid.z_max

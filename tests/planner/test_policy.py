@@ -8,12 +8,18 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from planner.belief import Belief
 from planner.config import PlannerConfig
 from planner.policy import ExplorationPolicy
-from planner.utility import Belief
+from planner.registry import PLANNERS
+from tests.planner.helpers import config
 
 RES = 0.1  # m per cell
-PAPER = PlannerConfig(utility="paper")  # the Eq. 15-17 behaviour these tests pin down
+
+
+def paper(cfg: PlannerConfig | None = None) -> ExplorationPolicy:
+    """Return the ``paper`` planner (Eq. 15-17, the behaviour these tests pin down)."""
+    return PLANNERS.make("paper", config=cfg or PlannerConfig())
 
 
 def east_unknown_belief(confidence=None) -> Belief:
@@ -31,7 +37,7 @@ def band_belief(confidence=None) -> Belief:
 
 
 def test_goal_on_the_eastern_frontier():
-    policy = ExplorationPolicy(PAPER)
+    policy = paper()
     cand = policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
     assert cand is not None
     assert cand.goal[1] == 29
@@ -44,7 +50,7 @@ def test_goal_on_the_eastern_frontier():
 
 
 def test_tiny_energy_budget_gives_no_goal():
-    policy = ExplorationPolicy(PAPER)
+    policy = paper()
     assert policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=0.1) is None
     assert policy.done
     assert policy.goal_xy is None and policy.path_xy.shape == (0, 2)
@@ -59,14 +65,14 @@ def test_fully_observed_map_is_done():
 
 
 def test_goal_is_kept_unless_clearly_beaten():
-    cfg = PlannerConfig(utility="paper", replan_improvement=0.1)
-    policy = ExplorationPolicy(cfg)
+    cfg = config(replan_improvement=0.1)
+    policy = paper(cfg)
     first = policy.plan(band_belief(), (3.05, 3.05, 0.0))
     assert first is not None and first.goal[1] == 39  # east is one cell nearer
     # One cell west, the western frontier is marginally better: the held goal stays.
     kept = policy.plan(band_belief(), (2.95, 3.05, 0.0))
     assert kept is not None and kept.goal == first.goal
-    fresh = ExplorationPolicy(cfg).plan(band_belief(), (2.95, 3.05, 0.0))
+    fresh = paper(cfg).plan(band_belief(), (2.95, 3.05, 0.0))
     assert fresh is not None and fresh.goal[1] == 20
     # Now the east is predicted with certainty (no information left): switch west.
     confidence = np.zeros((60, 60))
@@ -87,11 +93,12 @@ def test_drives_to_the_goal_and_does_not_choose_it_again():
     travelled = 0.0
     for _ in range(80):
         v, omega = policy.control((x, y, yaw), np.zeros((0, 2)))
-        assert 0.0 <= v <= cfg.max_speed and abs(omega) <= cfg.max_yaw_rate
+        nav = cfg.navigation
+        assert 0.0 <= v <= nav.max_speed and abs(omega) <= nav.max_yaw_rate
         x, y = x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt
         yaw += omega * dt
         travelled += v * dt
-        if math.hypot(x - policy.goal_xy[0], y - policy.goal_xy[1]) <= cfg.goal_tolerance:
+        if math.hypot(x - policy.goal_xy[0], y - policy.goal_xy[1]) <= nav.goal_tolerance:
             break
     else:
         pytest.fail(f"robot did not reach the goal, ended at {(x, y)}")
@@ -101,11 +108,12 @@ def test_drives_to_the_goal_and_does_not_choose_it_again():
     nxt = policy.plan(belief, (x, y, yaw), energy_left=100.0)
     assert_allclose(policy.reached_xy, [reached])
     assert nxt is not None
-    assert math.dist(policy.goal_xy, reached) > cfg.goal_tolerance
+    assert math.dist(policy.goal_xy, reached) > cfg.navigation.goal_tolerance
+    assert policy.stats()["goals_reached"] == 1 and policy.stats()["goals_abandoned"] == 0
 
 
 def test_control_drops_passed_path_points():
-    policy = ExplorationPolicy(PAPER)  # a 1.4 m path, shorter than the band's horizon
+    policy = paper()  # a 1.4 m path, shorter than the band's horizon
     policy.plan(east_unknown_belief(), (1.5, 3.0, 0.0), energy_left=100.0)
     path = policy.path_xy
     policy.control((1.5, 3.0, 0.0), np.zeros((0, 2)))
@@ -122,7 +130,7 @@ def test_control_drops_passed_path_points():
 def test_a_robot_held_in_place_gives_up_only_when_asked(give_up):
     # A wedged robot: it is commanded but never moves. With stuck_timeout 2 s it abandons
     # goal after goal; with give_up_time 8 s it stops exploring for good after 8 s.
-    cfg = PlannerConfig(stuck_timeout=2.0, give_up_time=give_up)
+    cfg = config(stuck_timeout=2.0, give_up_time=give_up)
     policy = ExplorationPolicy(cfg)
     belief = east_unknown_belief()
     pose = (1.5, 3.0, 0.0)
@@ -134,15 +142,18 @@ def test_a_robot_held_in_place_gives_up_only_when_asked(give_up):
             assert not policy.gave_up
     if give_up is None:
         assert not policy.gave_up and not policy.done and policy.abandoned >= 3
+        stats = policy.stats()
+        assert stats["goals_abandoned"] == policy.abandoned and not stats["gave_up"]
+        assert stats["goals_reached"] == len(policy.reached_xy) - policy.abandoned
     else:
-        assert policy.gave_up and policy.done and policy.goal is None
+        assert policy.gave_up and policy.done and policy.goal is None and policy.stats()["gave_up"]
         assert policy.plan(belief, pose, energy_left=100.0) is None
         assert policy.control(pose, np.zeros((0, 2))) == (0.0, 0.0)
 
 
 def test_give_up_time_must_be_positive():
     with pytest.raises(ValueError, match="give_up_time"):
-        PlannerConfig(give_up_time=0.0)
+        config(give_up_time=0.0)
 
 
 def test_a_teammate_return_stands_for_its_body_by_default():
@@ -150,57 +161,25 @@ def test_a_teammate_return_stands_for_its_body_by_default():
     # so as a bare point it does not slow the robot, though its body reaches into the lane.
     puck = np.array([[2.0, 3.35]])
     pose = (1.5, 3.05, 0.0)
-    bare = ExplorationPolicy(PlannerConfig(utility="paper", teammate_body=0.0))
+    bare = paper(config(teammate_body=0.0))
     bare.plan(east_unknown_belief(), pose, energy_left=100.0)
     v_bare, _ = bare.control(pose, np.zeros((0, 2)), teammate_xy=puck)
     assert v_bare > 0.1
-    body = ExplorationPolicy(PlannerConfig(utility="paper"))  # teammate_body 0.3
+    body = paper()  # teammate_body 0.3
     body.plan(east_unknown_belief(), pose, energy_left=100.0)
     v_body, _ = body.control(pose, np.zeros((0, 2)), teammate_xy=puck)
     assert v_body <= 0.0  # the body's circle is in the lane at the bumper: stop or back off
     with pytest.raises(ValueError, match="teammate_body"):
-        PlannerConfig(teammate_body=1.5)
+        config(teammate_body=1.5)
 
 
-def test_a_back_off_is_held_for_half_a_second():
-    # A point at the bumper: the band backs off. The next ticks keep backing off even once
-    # the point is gone (a one-tick back-off used to surge forward into the obstacle).
+def test_a_band_back_off_lasts_one_tick():
+    # A point at the bumper: the band backs off; once the point is gone it drives on.
     pose = (1.5, 3.05, 0.0)
-    policy = ExplorationPolicy(PlannerConfig(utility="paper", roll_guard=True))
-    policy.plan(east_unknown_belief(), pose, energy_left=100.0)
-    v0, _ = policy.control(pose, np.array([[1.82, 3.05]]), dt=0.1)
-    assert v0 < 0.0
-    held = [policy.control(pose, np.zeros((0, 2)), dt=0.1) for _ in range(6)]
-    assert all(cmd == (v0, 0.0) for cmd in held[:4])  # straight back
-    assert held[-1][0] > 0.0  # after 0.5 s it drives on
-    # A point just behind the body ends the held back-off at once.
-    policy.control(pose, np.array([[1.82, 3.05]]), dt=0.1)
-    v, _ = policy.control(pose, np.array([[1.5 - 0.35, 3.05]]), dt=0.1)
-    assert v >= 0.0
-    # Without the guard (the default) a back-off lasts one tick.
-    plain = ExplorationPolicy(PlannerConfig(utility="paper"))
+    plain = paper()
     plain.plan(east_unknown_belief(), pose, energy_left=100.0)
     assert plain.control(pose, np.array([[1.82, 3.05]]), dt=0.1)[0] < 0.0
-    assert plain.control(pose, np.zeros((0, 2)), dt=0.1)[0] > 0.0
-
-
-def test_a_wheel_climbing_tilts_the_body_and_the_robot_backs_off_straight():
-    pose = (1.5, 3.05, 0.0)
-    policy = ExplorationPolicy(PlannerConfig(utility="paper", roll_guard=True))
-    policy.plan(east_unknown_belief(), pose, energy_left=100.0)
-    level = math.radians(2.0)
-    v, _ = policy.control(pose, np.zeros((0, 2)), dt=0.1, tilt=level)
-    assert v > 0.0
-    # Terrain: the tilt changes by under a degree per tick; the robot drives on.
-    v, _ = policy.control(pose, np.zeros((0, 2)), dt=0.1, tilt=level + math.radians(0.8))
-    assert v > 0.0 and policy.tilt_backoffs == 0
-    # A wheel up a trunk: +6 degrees in one tick while driving forward.
-    v, w = policy.control(pose, np.zeros((0, 2)), dt=0.1, tilt=level + math.radians(6.8))
-    assert v < 0.0 and w == 0.0 and policy.tilt_backoffs == 1
-    # Without a tilt (a stack with no IMU) nothing changes.
-    blind = ExplorationPolicy(PlannerConfig(utility="paper", roll_guard=True))
-    blind.plan(east_unknown_belief(), pose, energy_left=100.0)
-    assert blind.control(pose, np.zeros((0, 2)), dt=0.1)[0] > 0.0
+    assert plain.control(pose, np.zeros((0, 2)), dt=0.1, tilt=0.5)[0] > 0.0
 
 
 def test_a_body_held_against_a_point_while_the_wheels_drive_backs_off_straight():
@@ -208,7 +187,7 @@ def test_a_body_held_against_a_point_while_the_wheels_drive_backs_off_straight()
     # the controller commands full speed, but the body does not advance.
     pose = (1.5, 3.05, 0.0)
     trunk = np.array([[1.6, 3.05 + 0.30]])
-    policy = ExplorationPolicy(PlannerConfig(utility="paper", stall_guard=True))
+    policy = paper(config(stall_guard=True))
     policy.plan(east_unknown_belief(), pose, energy_left=100.0)
     v, _ = policy.control(pose, trunk, dt=0.1)
     assert v >= 0.5
@@ -224,14 +203,15 @@ def test_a_body_held_against_a_point_while_the_wheels_drive_backs_off_straight()
     backs = [policy.control(held2, trunk + [0.09, 0.0], dt=0.1) for _ in range(4)]
     assert all(cmd == (v, 0.0) for cmd in backs)
     # The same slow ticks with no point near the body (a steep climb, a soft spot): no guard.
-    open_ground = ExplorationPolicy(PlannerConfig(utility="paper", stall_guard=True))
+    open_ground = paper(config(stall_guard=True))
     open_ground.plan(east_unknown_belief(), pose, energy_left=100.0)
     for k in range(4):
         assert open_ground.control((pose[0] + 0.02 * k, pose[1], 0.0), np.zeros((0, 2)))[0] > 0.0
     assert open_ground.stall_backoffs == 0
-    # On by default since session 21; off (the behaviour before), the held body drives on.
-    assert PlannerConfig().stall_guard
-    plain = ExplorationPolicy(PlannerConfig(utility="paper", stall_guard=False))
+    assert policy.stats()["stall_backoffs"] == 1
+    # On by default; off, the held body drives on.
+    assert PlannerConfig().navigation.stall_guard
+    plain = paper(config(stall_guard=False))
     plain.plan(east_unknown_belief(), pose, energy_left=100.0)
     for k in range(4):
         assert plain.control((pose[0] + 0.02 * k, pose[1], 0.0), trunk, dt=0.1)[0] > 0.0
@@ -240,7 +220,7 @@ def test_a_body_held_against_a_point_while_the_wheels_drive_backs_off_straight()
 def _bent_path_policy(observed_cols: slice, obstacle_at: tuple[int, int] | None = None):
     """A policy holding a path that runs 1 m east from (1.0, 1.0) and then north: a corner
     the controller cuts when it aims far enough ahead. Observed are the columns given."""
-    cfg = PlannerConfig(lookahead=0.3, lookahead_observed=1.3, band_iterations=0)
+    cfg = config(lookahead=0.3, lookahead_observed=1.3, band_iterations=0)
     policy = ExplorationPolicy(cfg)
     observed = np.zeros((60, 60), dtype=bool)
     observed[:, observed_cols] = True
@@ -280,9 +260,9 @@ def test_lookahead_observed_aims_further_only_over_clear_observed_cells():
 
 
 def test_lookahead_observed_none_steers_at_lookahead_only():
-    assert ExplorationPolicy().config.lookahead_observed == 1.0  # the default since session 21
+    assert ExplorationPolicy().config.navigation.lookahead_observed == 1.0  # the default
     policy = _bent_path_policy(slice(0, 60))
-    cfg = PlannerConfig(lookahead=0.3, lookahead_observed=None, band_iterations=0)
+    cfg = config(lookahead=0.3, lookahead_observed=None, band_iterations=0)
     off = ExplorationPolicy(cfg)
     off._clear_seen, off._clear_grid = policy._clear_seen, policy._clear_grid
     off._path_xy, off._goal_xy = policy._path_xy, policy._goal_xy

@@ -5,23 +5,32 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planner.belief import Belief, cost_field
 from planner.config import PlannerConfig
 from planner.frontiers import find_frontiers
+from planner.lanes import lane_axis, lane_indices
+from planner.lineofsight import SweepGain, ray_table, viewpoints, visible, visible_reference
 from planner.policy import ExplorationPolicy
-from planner.utility import (
-    Belief,
-    cost_field,
-    evaluate_frontiers,
-    evaluate_goal,
-    sweep_gain,
-    territory_mask,
-    territory_masks,
-)
-from planner.visibility import SweepGain, ray_table, viewpoints, visible, visible_reference
+from planner.territory import team_territories, territory_mask, territory_masks
+from planner.visibility import VisibilityCycle, deep_goals, sweep_gain
+from testbed.core.config import from_dict
 from testbed.core.maps import GridMap
+from tests.planner.helpers import candidates, config, cycle
 
 RES = 0.1
-CFG = PlannerConfig(utility="visibility", sensor_range=1.5, robot_radius=0.0)
+CFG = config(sensor_range=1.5, robot_radius=0.0)
+
+
+def evaluate_frontiers(belief, frontiers, start, cfg, energy_left=None, field=None, **kw):
+    return cycle("visibility", belief, start, cfg, energy_left, field).candidates(frontiers, **kw)
+
+
+def evaluate_goal(belief, field, goal, cfg, energy_left=None):
+    return VisibilityCycle(cfg, belief, field, energy_left).score(goal)
+
+
+def evaluate_lane(belief, field, lane, entry, end, cfg):
+    return VisibilityCycle(cfg, belief, field, None).lane(lane, entry, end)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -98,9 +107,9 @@ def _speed_belief(seed: int) -> Belief:
     return Belief(image, observed, RES)
 
 
-@pytest.mark.parametrize("lanes", ["off", "also", "first"])
+@pytest.mark.parametrize("lanes", [False, True])
 def test_best_only_returns_the_same_best_candidate_and_casts_fewer_rays(lanes):
-    cfg = PlannerConfig(utility="visibility", sensor_range=1.5, robot_radius=0.0, lanes=lanes)
+    cfg = config(sensor_range=1.5, robot_radius=0.0, lanes=lanes)
     dropped = 0
     for seed in range(4):
         belief = _speed_belief(seed)
@@ -108,10 +117,12 @@ def test_best_only_returns_the_same_best_candidate_and_casts_fewer_rays(lanes):
         for k, pick in enumerate(np.random.default_rng(seed).integers(len(free), size=3)):
             start = tuple(int(v) for v in free[pick])
             energy = None if k == 0 else 2.0 + 3.0 * k
-            field = cost_field(belief, start, cfg, energy)
-            frontiers = find_frontiers(belief.observed, belief.obstacles, cfg.min_frontier_size)
-            full = evaluate_frontiers(belief, frontiers, start, cfg, energy, field)
-            fast = evaluate_frontiers(belief, frontiers, start, cfg, energy, field, best_only=True)
+            field = cost_field(belief, start, cfg)
+            frontiers = find_frontiers(
+                belief.observed, belief.obstacles, cfg.utility.min_frontier_size
+            )
+            full = evaluate_frontiers(belief, frontiers, start, cfg, energy, field, best_only=False)
+            fast = evaluate_frontiers(belief, frontiers, start, cfg, energy, field)
             assert bool(full) == bool(fast)
             if full:
                 a, b = full[0], fast[0]
@@ -169,11 +180,11 @@ def test_received_teammate_trajectories_are_discounted():
     traj[5:15, 35] = 1.0  # a teammate drove here (north-east)
     told = Belief(plain.image, plain.observed, RES, trajectories=traj)
     views = np.array([[10, 29]])
-    cfg = PlannerConfig(utility="visibility", sensor_range=1.5, teammate_weight=0.0)
+    cfg = config(sensor_range=1.5, teammate_weight=0.0)
     assert sweep_gain(told, cfg).gain(views) < 0.2 * sweep_gain(plain, cfg).gain(views)
     # Robot in the middle of the frontier: with the teammate heard, it prefers the south.
     start = (30, 20)
-    frontiers = find_frontiers(told.observed, told.obstacles, CFG.min_frontier_size)
+    frontiers = find_frontiers(told.observed, told.obstacles, CFG.utility.min_frontier_size)
     best = evaluate_frontiers(told, frontiers, start, cfg)[0]
     assert best.goal[0] > 30
 
@@ -191,14 +202,12 @@ def test_goal_beyond_the_budget_counts_only_the_paid_part_of_the_path():
 
 
 def test_policy_heads_into_the_unknown_east():
-    frontier_only = PlannerConfig(
-        utility="visibility", sensor_range=1.5, robot_radius=0.0, deep_goals=False
-    )
+    frontier_only = config(sensor_range=1.5, robot_radius=0.0, deep_goals=False)
     policy = ExplorationPolicy(frontier_only)
     cand = policy.plan(_east_unknown(), (1.5, 3.0, 0.0), energy_left=100.0)
     assert cand is not None and cand.goal[1] == 29
     assert cand.info > 0 and cand.utility == pytest.approx(
-        cand.info / (cand.cost + CFG.rate_offset), rel=1e-6
+        cand.info / (cand.cost + CFG.utility.rate_offset), rel=1e-6
     )
     # With goals inside believed-free unknown ground, it plans a sweep deeper east.
     deep = ExplorationPolicy(CFG).plan(_east_unknown(), (1.5, 3.0, 0.0), energy_left=100.0)
@@ -208,33 +217,22 @@ def test_policy_heads_into_the_unknown_east():
 def test_deep_goals_stay_out_of_believed_walls():
     belief = _east_unknown(obstacle_east=True)
     field = cost_field(belief, (30, 15), CFG)
-    from planner.utility import deep_goals
-
     allowed = np.isfinite(field.cost)
-    goals = deep_goals(belief, field, allowed, CFG)
+    goals = deep_goals(belief, field, allowed, CFG.utility)
     assert goals
     for r, c in goals:
         assert not belief.observed[r, c] and not field.blocked[r, c]
-        assert field.cost[r, c] <= 3 * CFG.sensing_radius * 1.25
+        assert field.cost[r, c] <= 3 * CFG.utility.sensing_radius * 1.25
 
 
-def test_paper_mode_is_unchanged_by_the_new_fields():
-    paper = PlannerConfig(utility="paper", robot_radius=0.0)
+def test_paper_utility_ignores_the_visibility_fields():
+    paper = config(robot_radius=0.0)
     belief = _east_unknown()
-    frontiers = find_frontiers(belief.observed, belief.obstacles, paper.min_frontier_size)
-    a = evaluate_frontiers(belief, frontiers, (30, 15), paper)
-    b = evaluate_frontiers(
-        belief,
-        frontiers,
-        (30, 15),
-        PlannerConfig(utility="paper", robot_radius=0.0, teammate_weight=0.0, goal_spacing=0.2),
-    )
+    frontiers = find_frontiers(belief.observed, belief.obstacles, 5)
+    a = candidates("paper", belief, frontiers, (30, 15), paper)
+    other = config(robot_radius=0.0, teammate_weight=0.0, goal_spacing=0.2, lanes=False)
+    b = candidates("paper", belief, frontiers, (30, 15), other)
     assert [c.goal for c in a] == [c.goal for c in b] and len(a) == 1
-
-
-def test_bad_utility_names_the_field():
-    with pytest.raises(ValueError, match="PlannerConfig.utility"):
-        PlannerConfig(utility="greedy")
 
 
 def test_territory_masks_partition_the_grid_by_nearest_start():
@@ -267,7 +265,12 @@ def test_balanced_territories_give_starts_set_down_together_equal_shares():
         team = territory_masks(grid, starts, balanced=balanced)
         own = [territory_mask(grid, starts, i, balanced=balanced) for i in range(3)]
         assert all((a == b).all() for a, b in zip(team, own, strict=True))
-    assert PlannerConfig(territory="balanced").territory == "balanced"
+    assert config().territory.mode == "balanced"
+    # A team's territories for each mode: none (and a team of one) plans without a split.
+    assert team_territories(grid, starts, "none") == [None] * 3
+    assert team_territories(grid, starts[:1], "balanced") == [None]
+    voronoi = team_territories(grid, starts, "starts")
+    assert all((a == b).all() for a, b in zip(voronoi, territory_masks(grid, starts), strict=True))
 
 
 def test_teammate_territory_is_weighted_down_only_when_asked():
@@ -278,9 +281,7 @@ def test_teammate_territory_is_weighted_down_only_when_asked():
     told = Belief(plain.image, plain.observed, RES, territory=own)
     north = np.array([[50, 29]])
     south = np.array([[10, 29]])
-    split = PlannerConfig(
-        utility="visibility", sensor_range=1.5, territory="starts", territory_weight=0.25
-    )
+    split = config(sensor_range=1.5, territory="starts", territory_weight=0.25)
     assert sweep_gain(told, split).gain(north) == pytest.approx(
         0.25 * sweep_gain(plain, split).gain(north)
     )
@@ -288,57 +289,17 @@ def test_teammate_territory_is_weighted_down_only_when_asked():
         sweep_gain(plain, split).gain(south)
     )
     # territory = "none" ignores the mask.
-    alone = PlannerConfig(utility="visibility", sensor_range=1.5, territory="none")
+    alone = config(sensor_range=1.5, territory="none")
     assert sweep_gain(told, alone).gain(north) == pytest.approx(
         sweep_gain(plain, alone).gain(north)
     )
-    with pytest.raises(ValueError, match="territory"):
-        PlannerConfig(territory="voronoi")
-
-
-def test_budget_territory_opens_teammates_ground_once_the_own_is_too_small():
-    plain = _east_unknown()
-    own = np.zeros((60, 60), bool)
-    own[:30] = True  # the south half; its unobserved east quarter is 30 x 30 cells = 9 m^2
-    told = Belief(plain.image, plain.observed, RES, territory=own)
-    north = np.array([[50, 29]])
-    cfg = PlannerConfig(
-        utility="visibility", sensor_range=1.5, territory="budget", territory_weight=0.25
-    )
-    full = sweep_gain(plain, cfg).gain(north)
-    # 1 energy sweeps 1 m x 3 m = 3 m^2 < 9 m^2 of its own: teammates' ground keeps 0.25.
-    assert sweep_gain(told, cfg, energy_left=1.0).gain(north) == pytest.approx(0.25 * full)
-    # 6 energy could sweep 18 m^2, twice its own: the weight is halfway from 0.25 to 1.
-    assert sweep_gain(told, cfg, energy_left=6.0).gain(north) == pytest.approx(0.625 * full)
-    # Without a budget the robot could sweep everything.
-    assert sweep_gain(told, cfg).gain(north) == pytest.approx(full)
-    # "starts" ignores the budget.
-    starts = PlannerConfig(
-        utility="visibility", sensor_range=1.5, territory="starts", territory_weight=0.25
-    )
-    assert sweep_gain(told, starts, energy_left=6.0).gain(north) == pytest.approx(0.25 * full)
-
-
-def test_sliver_weight_raises_unseen_cells_between_known_ground():
-    # A 2-cell-wide unseen strip between seen ground, and a large unseen region: with
-    # sliver_weight the strip's cells weigh more than the open region's, known cells stay 0.
-    observed = np.zeros((60, 60), dtype=bool)
-    observed[:, :30] = True
-    observed[:, 32:40] = True  # unseen strip at columns 30-31; unseen open region from 40
-    belief = Belief(np.zeros((60, 60), np.float32), observed, RES)
-    plain = sweep_gain(belief, CFG).weights
-    sliver = sweep_gain(belief, PlannerConfig(**{**CFG.__dict__, "sliver_weight": 2.0})).weights
-    assert plain[30, 30] == plain[30, 55] > 0
-    assert sliver[30, 30] > 2.0 * plain[30, 30]  # most of the strip's square is known
-    assert sliver[30, 55] < sliver[30, 30]
-    assert (sliver[observed] == 0).all()
-    with pytest.raises(ValueError, match="sliver_weight"):
-        PlannerConfig(sliver_weight=-1.0)
+    with pytest.raises(ValueError, match="TerritoryConfig.mode"):
+        config(territory="voronoi")
+    with pytest.raises(ValueError, match="TerritoryConfig.mode"):
+        config(territory="budget")
 
 
 def test_lanes_are_a_swath_apart_along_the_longer_side():
-    from planner.utility import lane_axis, lane_indices
-
     assert lane_indices((150, 150), 0.1, 1.5).tolist() == [15, 45, 75, 105, 135]
     assert lane_indices((300, 300), 0.1, 1.5).tolist() == list(range(15, 300, 30))
     # 45 x 15 m: lanes run along x (rows); 15 x 45 m: along y (columns).
@@ -358,9 +319,7 @@ def _open_belief(wall_col: int | None = None) -> Belief:
 
 
 def test_a_lane_sweep_drives_along_its_lane_and_stops_at_an_obstacle():
-    from planner.utility import evaluate_lane
-
-    cfg = PlannerConfig(**{**CFG.__dict__, "lanes": "also"})
+    cfg = CFG
     belief = _open_belief()
     field = cost_field(belief, (15, 5), cfg)
     sweep = evaluate_lane(belief, field, (0, 15), 9, 55, cfg)
@@ -380,25 +339,18 @@ def test_a_lane_sweep_drives_along_its_lane_and_stops_at_an_obstacle():
 
 def test_lane_sweeps_are_offered_only_when_asked_and_held_along_the_lane():
     belief = _open_belief()
-    frontiers = find_frontiers(belief.observed, belief.obstacles, CFG.min_frontier_size)
-    off = PlannerConfig(**{**CFG.__dict__, "lanes": "off"})
-    plain = evaluate_frontiers(belief, frontiers, (15, 5), off)
+    frontiers = find_frontiers(belief.observed, belief.obstacles, CFG.utility.min_frontier_size)
+    off = config(sensor_range=1.5, robot_radius=0.0, lanes=False)
+    plain = evaluate_frontiers(belief, frontiers, (15, 5), off, best_only=False)
     assert plain and all(c.lane is None for c in plain)
-    first = PlannerConfig(**{**CFG.__dict__, "lanes": "first"})
-    lanes = evaluate_frontiers(belief, frontiers, (15, 5), first)
-    assert lanes and all(c.lane is not None for c in lanes)
-    also = PlannerConfig(**{**CFG.__dict__, "lanes": "also"})
-    mixed = evaluate_frontiers(belief, frontiers, (15, 5), also)
+    mixed = evaluate_frontiers(belief, frontiers, (15, 5), CFG, best_only=False)
     assert {c.lane is None for c in mixed} == {True, False}
-    # The policy holds a lane sweep as the robot drives it: same goal, entry where it is.
-    policy = ExplorationPolicy(first)
-    held = policy.plan(belief, (0.55, 1.55, 0.0), energy_left=100.0)
-    assert held is not None and held.lane is not None
+    # A held lane sweep, re-scored as the robot drives it: same goal, entry where it is.
+    held = next(c for c in mixed if c.lane is not None)
     axis, index = held.lane
     along = 1 - axis
     mid = list(held.goal)
     mid[along] = (held.via[along] + held.goal[along]) // 2
-    xy = belief.grid.cell_to_world(np.asarray(mid, dtype=np.float64))
     seen = belief.observed.copy()  # what the robot saw on the way
     lo, hi = sorted((held.via[along], mid[along]))
     if axis == 0:
@@ -406,18 +358,16 @@ def test_lane_sweeps_are_offered_only_when_asked_and_held_along_the_lane():
     else:
         seen[lo : hi + 1, max(0, index - 15) : index + 16] = True
     moved = Belief(belief.image, seen, RES)
-    again = policy.plan(moved, (float(xy[0]), float(xy[1]), 0.0), energy_left=100.0)
+    again = cycle("visibility", moved, tuple(mid), CFG).held(held)
     assert again is not None and again.goal == held.goal and again.via == tuple(mid)
-    with pytest.raises(ValueError, match="lanes"):
-        PlannerConfig(lanes="sometimes")
+    with pytest.raises(ValueError, match="UtilityConfig.lanes: expected true or false"):
+        from_dict(PlannerConfig, {"utility": {"lanes": "first"}})
 
 
 def test_driving_to_a_lane_entry_away_from_the_goal_is_progress():
-    from planner.utility import evaluate_lane
-
     # A sweep whose entry lies on the far side from its goal: the way to the entry takes
     # the robot away from the goal for longer than the stuck timer.
-    cfg = PlannerConfig(**{**CFG.__dict__, "lanes": "first"})
+    cfg = CFG
     belief = _open_belief()
     start = (35, 5)
     held = evaluate_lane(belief, cost_field(belief, start, cfg), (0, 15), 55, 9, cfg)
@@ -436,5 +386,5 @@ def test_driving_to_a_lane_entry_away_from_the_goal_is_progress():
         policy.control((float(xy[0]), float(xy[1]), 0.0), np.zeros((0, 2)), dt)
         s += 0.3 * dt
         t += dt
-    assert t > cfg.stuck_timeout
+    assert t > cfg.navigation.stuck_timeout
     assert policy.abandoned == 0 and policy.goal is not None and policy.goal.goal == held.goal

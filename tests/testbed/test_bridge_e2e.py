@@ -6,17 +6,13 @@ geometry from odom + tf bit for bit and plan inside the control loop, so every c
 the same. Free-running at 5x real time (stacks planning inside the control loop too) is a
 different sample of the same trial whenever a stack answers a scan late: the command then
 applied is the previous one, and contacts, the stuck timer and frontier choices amplify
-the difference. Measured on the 2-core development machine under load (load average 4-6),
-over 60 s: in-process 86.2 %, free-running 86.6 / 84.0 / 68.7 % (one robot lost time on a
-goal it then abandoned); with planning beside control, the stacks' free-running default:
-85.8 / 80.5 / 73.6 / 67.8 %; in a fresh-clone `make test` beside two other jobs, 58.0 %.
-The trials now last 40 s (each bridged run's start-up, ~10 s, is most of the rest): in-process
-57.5 %, free-running 58.4 / 52.0 % (each robot >= 32 %; load average 2-3). Hence
-the free-running bound is relative: at least half the in-process coverage, a sanity check
-that free-running stacks explore like the in-process team (they moved, explored, exchanged
-and kept their budgets, checked exactly); exactness is the lockstep test's job. (Those
-figures were measured with a 3 m radio range; the range is now beyond the world's diagonal,
-see COMMS_RANGE.)
+the difference. On a loaded 2-core machine, over these 40 s trials (each bridged run's
+start-up, ~10 s, is most of the rest) and longer ones, free-running runs covered between
+about two thirds and all of the in-process coverage (a robot can lose time on a goal it then
+abandons).
+Hence the free-running bound is relative: at least half the in-process coverage, a sanity
+check that free-running stacks explore like the in-process team (they moved, explored,
+exchanged and kept their budgets, checked exactly); exactness is the lockstep test's job.
 """
 
 from __future__ import annotations
@@ -47,7 +43,8 @@ TRIAL = {
     # (at 3 m, one free-running robot in CI never came in range: 0 exchanges).
     "sim": {"comms": {"range": COMMS_RANGE}},
     # The paper's utility plans in ~5 ms; the default visibility one takes ~0.1 s a cycle.
-    "planner": {"max_speed": 0.3, "utility": "paper"},
+    "planner": "paper",
+    "planning": {"navigation": {"max_speed": 0.3}},
     "record": False,
 }
 FLAGS = [
@@ -65,9 +62,9 @@ FLAGS = [
     "25",
     "--sim-comms-range",
     str(COMMS_RANGE),
-    "--planner-max-speed",
+    "--planning.navigation.max-speed",
     "0.3",
-    "--planner-utility",
+    "--planner",
     "paper",
     "--record",
     "false",

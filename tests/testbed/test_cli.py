@@ -89,7 +89,13 @@ def test_run_help_shows_types_choices_and_bool_pairs(capsys, monkeypatch):
     assert groups["--progress"].startswith("--progress, --no-progress")
     assert groups["--layout"].startswith("--layout {opposite,center,random}")
     assert groups["--budget"].startswith("--budget {low,medium,high}")
-    assert groups["--planner.utility"].startswith("--planner.utility {paper,visibility}")
+    assert groups["--planner"].startswith("--planner STR") and "(default: visibility)" in groups[
+        "--planner"
+    ]
+    assert groups["--planning.territory.mode"].startswith(
+        "--planning.territory.mode {none,starts,balanced}"
+    )
+    assert "(default: 1.0)" in groups["--planning.navigation.max-speed"]
     assert groups["--terrain.size"].startswith("--terrain.size FLOAT FLOAT")
     assert "(default: 15.0 15.0)" in groups["--terrain.size"]
     assert groups["--robots"].startswith("--robots INT") and "Team size." in groups["--robots"]
@@ -127,14 +133,14 @@ def test_old_dashed_flags_and_precedence_flags_over_toml_over_world(tmp_path):
 
 def test_new_spellings_parse_to_the_same_config():
     old = ["--terrain-size", "30,30", "--sim-comms-csp", "0.5", "--record", "false",
-           "--planner-custom-weights", "1,-2,-3"]  # fmt: skip
+           "--planning-utility-custom-weights", "1,-2,-3"]  # fmt: skip
     new = ["--terrain.size", "30", "30", "--sim.comms.csp", "0.5", "--no-record",
-           "--planner.custom-weights", "1", "-2", "-3"]  # fmt: skip
+           "--planning.utility.custom-weights", "1", "-2", "-3"]  # fmt: skip
     assert normalise_argv(old, RunArgs) == new
     a = parse_trial_args(RunArgs, old, "fourcnet run")[1]
     b = parse_trial_args(RunArgs, new, "fourcnet run")[1]
     assert a.terrain.size == b.terrain.size == (30.0, 30.0)
-    assert a.planner.weights == b.planner.weights == (1.0, -2.0, -3.0)
+    assert a.planning.utility.weights == b.planning.utility.weights == (1.0, -2.0, -3.0)
     assert a.sim.comms.csp == b.sim.comms.csp == 0.5 and not a.record and not b.record
 
 
@@ -146,10 +152,11 @@ def test_repeatable_flags_are_not_split_at_commas():
 
 
 def test_robot_planner_flags_override_only_what_is_given():
-    argv = ["--id", "1", "--planner-max-speed", "0.3", "--planning", "sync"]
+    argv = ["--id", "1", "--planning.navigation.max-speed", "0.3", "--planning", "sync",
+            "--planner", "paper"]  # fmt: skip
     args = parse(RobotArgs, argv, "fourcnet robot")
-    assert (args.id, args.planning) == (1, "sync")
-    assert flag_overrides(args, argv, "planner") == {"max_speed": 0.3}
+    assert (args.id, args.planning, args.planner) == (1, "sync", "paper")
+    assert flag_overrides(args, argv, "planner_fields") == {"navigation": {"max_speed": 0.3}}
     assert args.net.connect == ("tcp/127.0.0.1:7447",)
 
 
@@ -163,7 +170,8 @@ def test_robot_planner_flags_override_only_what_is_given():
         ('max_time = "60"\n', "TrialConfig.max_time: expected a number, got '60'"),
         ('record = "no"\n', "TrialConfig.record: expected true or false, got 'no'"),
         ('layout = "diagonal"\n', "TrialConfig.layout = 'diagonal'; choose one of opposite,"),
-        ("[planner]\nutility = 3\n", "PlannerConfig.utility = 3; choose one of paper, visibility"),
+        ("[planning.territory]\nmode = 3\n", "TerritoryConfig.mode = 3; choose one of none,"),
+        ('planner = "greedy"\n', "TrialConfig.planner: unknown planner 'greedy'; choose one"),
         ('[terrain]\nsize = "30,30"\n', "TerrainConfig.size: expected a list, got '30,30'"),
     ],
 )

@@ -24,8 +24,7 @@ def test_two_robot_trial_finishes_explores_and_keeps_budgets(small_trial):
         assert r["energy_used"] <= r["energy_budget"] + 0.15
         # No robot drives into an obstacle: at most a brush of a few ticks (0.1 s each). A
         # brush of 1-3 ticks, a body side against a bush while squeezing past, happens in
-        # about half of the sparse world's trials under any planner defaults (9-13 of 24
-        # 15 and 30 m oracle trials in session 15), here in this trial since session 15.
+        # about half of the sparse world's 15 and 30 m oracle trials, and in this one.
         assert r["obstacle_contact_ticks"] <= 5
         assert not r["tipped_over"] and not r["gave_up"]
         # The guards' back-offs are counted; in this open world no wheel is ever held.
@@ -76,9 +75,7 @@ def test_same_seed_same_trial_with_or_without_recording(small_trial, tmp_path):
 
 def test_oracle_covers_more_than_npe_in_the_garden(tmp_path):
     # In the garden world knowing the map pays. Low budgets keep each trial to ~2 s wall.
-    # Measured in session 6 (territories on), team coverage on seeds 0, 2, 3: npe 22.7 /
-    # 22.9 / 25.1 %, oracle 23.8 / 26.7 / 26.2 % (seeds 0-5: the oracle ahead on every seed,
-    # by 1.1-3.9 points).
+    # The oracle is ahead on every seed 0-5 (by 1.1-3.9 coverage points with territories on).
     from testbed.app.worlds import trial_config
 
     cov = {}
@@ -101,7 +98,9 @@ def test_each_robot_plans_in_the_territory_nearest_its_start(tmp_path):
     assert (masks.sum(axis=0) == 1).all()  # the team's territories partition the world
     for i, pose in enumerate(trial.starts):
         assert masks[i][tuple(trial.terrain.grid.world_to_cell(np.array(pose[:2])))]
-    alone = dataclasses.replace(cfg, planner=dataclasses.replace(cfg.planner, territory="none"))
+    planning = cfg.planning
+    none = dataclasses.replace(planning.territory, mode="none")
+    alone = dataclasses.replace(cfg, planning=dataclasses.replace(planning, territory=none))
     assert Trial(alone, out_root=tmp_path).territories == [None, None, None]
 
 
@@ -123,8 +122,28 @@ def test_bad_trial_config_names_the_field():
         TrialConfig(predictor="magic")
     with pytest.raises(ConfigError, match="unknown config key robts"):
         from_dict(TrialConfig, {"robts": 3})
-    with pytest.raises(ConfigError, match="PlannerConfig|info_radius"):
-        from_dict(TrialConfig, {"planner": {"info_radius": -1}})
+    with pytest.raises(ConfigError, match="UtilityConfig.info_radius"):
+        from_dict(TrialConfig, {"planning": {"utility": {"info_radius": -1}}})
+    with pytest.raises(ConfigError, match="unknown planner 'greedy'; choose one of .*visibility"):
+        TrialConfig(planner="greedy")
+
+
+def test_the_planner_is_built_by_name_and_named_in_the_trial_id(tmp_path):
+    from planner.nearest import NearestFrontier
+    from planner.paper import PaperUtility
+    from planner.visibility import VisibilityUtility
+
+    base = TrialConfig(robots=2, terrain=TerrainConfig(size=(8.0, 8.0)), record=False)
+    assert base.planner == "visibility" and "__p-" not in base.trial_id
+    for name, utility in (("visibility", VisibilityUtility), ("paper", PaperUtility),
+                          ("nearest-frontier", NearestFrontier)):  # fmt: skip
+        cfg = dataclasses.replace(base, planner=name)
+        trial = Trial(cfg, out_root=tmp_path)
+        assert all(type(p.utility) is utility for p in trial.planners)
+        # The visibility gain reads the LiDAR's range unless the config gives one.
+        assert trial.planners[0].config.utility.sensor_range == cfg.sim.lidar_range
+        if name != "visibility":
+            assert cfg.trial_id == f"{base.trial_id}__p-{name}"
 
 
 def test_cli_runs_a_trial_with_flags_and_reports_config_errors(tmp_path, capsys):

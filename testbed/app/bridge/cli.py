@@ -5,8 +5,9 @@
 
 ``serve`` takes every trial flag (``fourcnet run``'s, with ``--config`` and ``--world``) plus
 the pacing and watchdog flags of `ServeConfig` and the network flags of `NetConfig`;
-``robot`` takes the world from the bridge and only its own predictor, planning period and
-planner flags. Both listen/connect on 127.0.0.1 unless told otherwise.
+``robot`` takes the world from the bridge and only its own predictor, planner, planning
+period and planner parameter flags (``--planning.navigation.max-speed``). Both
+listen/connect on 127.0.0.1 unless told otherwise.
 """
 
 from __future__ import annotations
@@ -66,6 +67,8 @@ class RobotArgs:
     """Plan in the control loop (sync) or beside it (async); auto: sync in lockstep."""
     predictor: str | None = None
     """Override the served trial's predictor (a name as in `fourcnet run --predictor`)."""
+    planner: str | None = None
+    """Override the served trial's planner (a name as in `fourcnet run --planner`)."""
     plan_period: float | None = None
     """Override the served trial's planning period (s)."""
     summary: Path | None = None
@@ -76,9 +79,9 @@ class RobotArgs:
         listen=("tcp/127.0.0.1:0",), connect=("tcp/127.0.0.1:7447",)
     )
     """Where the stack listens and the bridge it connects to."""
-    planner: PlannerConfig = PlannerConfig()
-    """Planner fields given here override the served trial's (the defaults shown are
-    PlannerConfig's, not the trial's)."""
+    planner_fields: Annotated[PlannerConfig, tyro.conf.arg(name="planning")] = PlannerConfig()
+    """Planner parameters given here override the served trial's (``--planning.*``, as in
+    `fourcnet run`; the defaults shown are PlannerConfig's, not the trial's)."""
 
 
 def _write_summary(path: Path | None, summary: dict[str, Any]) -> None:
@@ -140,9 +143,11 @@ def main_robot(argv: list[str], prog: str = "fourcnet robot") -> int:
         overrides["predictor"] = args.predictor
     if args.plan_period is not None:
         overrides["plan_period"] = args.plan_period
-    planner = flag_overrides(args, argv, "planner")
-    if planner:
-        overrides["planner"] = planner
+    if args.planner is not None:
+        overrides["planner"] = args.planner
+    planning = flag_overrides(args, argv, "planner_fields")
+    if planning:
+        overrides["planning"] = planning
     stack = StackConfig(
         robot_id=args.id,
         stamped=not args.twist,

@@ -6,7 +6,8 @@ what it sees comes from ROS 2 messages: ``odom`` (pose), ``tf`` (where the LiDAR
 ``scan`` (ranges; the intensities carry the return class), ``battery`` (budget left) and
 ``received_trajectories`` (teammates' points the radio let through). It maps with the
 testbed's own mapper on the received ranges (`testbed.world.mapping.RobotMap`), predicts with the
-configured predictor, plans and follows with `planner.policy.ExplorationPolicy`, and sends
+configured predictor, plans and follows with the configured planner (`planner.base.Planner`,
+built as the trial builds it: `testbed.app.trial.make_planner`), and sends
 ``cmd_vel`` (TwistStamped, stamped with the scan it answers) and its ``position``.
 
 The map's height channel is the testbed's stand-in for 3D height mapping, which a 2D scan
@@ -211,10 +212,9 @@ class RobotStack:
 
     # ------------------------------------------------------------------ setup
     def _setup(self) -> None:
-        """Wait for the bridge's config, then build the world model, predictor and policy."""
-        from planner.policy import ExplorationPolicy
+        """Wait for the bridge's config, then build the world model, predictor and planner."""
         from predictor import registry
-        from testbed.app.trial import TrialConfig
+        from testbed.app.trial import TrialConfig, make_planner
         from testbed.world.mapping import RobotMap
         from testbed.world.terrain import generate_terrain
 
@@ -243,7 +243,7 @@ class RobotStack:
         self.predictor = registry.make(
             cfg.predictor, self.grid, resolution=self.grid.resolution, seed=cfg.seed
         )
-        self.policy = ExplorationPolicy(cfg.planner)
+        self.policy = make_planner(cfg, self.grid.resolution)
         mode = self.stack.planning
         self.sync_planning = mode == "sync" or (mode == "auto" and self._config.get("lockstep"))
         self.angles = cfg.sim.world.lidar.angles
@@ -308,7 +308,7 @@ class RobotStack:
                 if self._planning is not None and self._planning.done():
                     self.policy = self._planning.result()  # re-raises a planner error
                     self._planning = None
-                points, mates = frame.control_points(self.cfg.planner.teammate_body)
+                points, mates = frame.control_points(self.cfg.planning.navigation.teammate_body)
                 v, w = self.policy.control(pose, points, self.dt, teammate_xy=mates, tilt=tilt)
                 t = messages.seconds(msg.header.stamp)
                 if self.stack.stamped:
@@ -410,23 +410,11 @@ class RobotStack:
         energy_left: float | None,
     ) -> Any:
         """Return ``policy`` after one planning cycle on this robot's map and trajectories."""
-        from planner.utility import Belief
+        from planner.belief import belief_from
 
-        g = self.grid
         t0 = time.perf_counter()
         pred = self.predictor.predict(obs, mask, traj[None])
-        belief = Belief(
-            image=pred.image[0],
-            observed=mask[0],
-            resolution=g.resolution,
-            origin=g.origin,
-            confidence=None if pred.confidence is None else pred.confidence[0],
-            obstacle_prob=None if pred.obstacle_prob is None else pred.obstacle_prob[0],
-            threshold=pred.threshold,
-            obstacle_reach=pred.obstacle_reach,
-            z_max=g.z_max,
-            trajectories=traj,
-        )
+        belief = belief_from(pred, 0, self.grid, mask[0], traj)
         policy.plan(belief, pose, energy_left)
         self.stats["plans"] += 1
         self._plan_time.append(time.perf_counter() - t0)

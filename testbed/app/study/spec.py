@@ -29,7 +29,7 @@ from typing import Any
 
 from testbed.core.config import ConfigError, load_toml, merge, to_dict
 
-ENCODED = ("predictor", "world", "size", "robots", "layout", "budget", "seed")
+ENCODED = ("predictor", "world", "size", "robots", "layout", "budget", "seed", "planner")
 """Grid axes that TrialConfig.trial_id already spells; every other axis is added to the
 cell id."""
 COLUMNS = ("predictor", "world", "size", "budget", "layout", "seed")
