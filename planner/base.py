@@ -27,14 +27,12 @@ STATS = {
     "energy_abandoned_goals": 0.0,
     "goals_reached": 0,
     "goals_abandoned": 0,
-    "tilt_backoffs": 0,
     "stall_backoffs": 0,
     "gave_up": False,
 }
 """The per-robot keys of summary.json that `Planner.stats` fills, each with the value written
 when a planner does not report it: Eq. 1 energy spent on goals later abandoned, goals
-reached and abandoned, back-offs of a tilt guard (no core planner has one) and of the stall
-guard, and whether the robot gave up exploring."""
+reached and abandoned, back-offs of the stall guard, and whether the robot gave up exploring."""
 
 
 @runtime_checkable

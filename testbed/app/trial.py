@@ -93,9 +93,7 @@ class TrialConfig:
             raise ConfigError(f"{n}.study = {self.study!r}; use a plain folder name")
         check_choice(n, "world", self.world, world_names())
         if self.predictor not in registry.names():
-            raise ConfigError(
-                f"{n}.predictor = {self.predictor!r}; choose one of {', '.join(registry.names())}"
-            )
+            raise ConfigError(f"{n}.predictor: {registry.PREDICTORS.unknown(self.predictor)}")
         if self.planner not in PLANNERS.names():
             raise ConfigError(f"{n}.planner: {PLANNERS.unknown(self.planner)}")
 
@@ -121,10 +119,11 @@ def planning_config(cfg: TrialConfig) -> PlannerConfig:
     return planning
 
 
-def make_planner(cfg: TrialConfig, resolution: float) -> Planner:
-    """Return one robot's planner of `cfg` (`TrialConfig.planner` built by its registered
-    factory from `planning_config`), on a map of `resolution` metres per cell."""
-    ctx = Context(config=planning_config(cfg), seed=cfg.seed, resolution=resolution)
+def make_planner(cfg: TrialConfig, resolution: float, robot: int = 0) -> Planner:
+    """Return the planner of robot index `robot` in `cfg` (`TrialConfig.planner` built by its
+    registered factory from `planning_config`), on a map of `resolution` metres per cell."""
+    ctx = Context(config=planning_config(cfg), seed=cfg.seed, robot=robot,
+                  resolution=resolution)
     return PLANNERS.make(cfg.planner, ctx)
 
 
@@ -188,7 +187,7 @@ class Trial:
         self.budget = budget_for(cfg)
         self.sim = TeamSim(self.terrain, self.starts, cfg.sim, [self.budget] * cfg.robots, cfg.seed)
         g = self.terrain.grid
-        self.planners = [make_planner(cfg, g.resolution) for _ in range(cfg.robots)]
+        self.planners = [make_planner(cfg, g.resolution, i) for i in range(cfg.robots)]
         starts_xy = np.array([p[:2] for p in self.starts])
         self.territories: list[np.ndarray | None] = team_territories(
             g, starts_xy, cfg.planning.territory.mode
@@ -406,7 +405,6 @@ class Trial:
                 "points_received": int(sim.comms.points_received[i]),
                 "goals_reached": stats[i]["goals_reached"],
                 "goals_abandoned": stats[i]["goals_abandoned"],
-                "tilt_backoffs": stats[i]["tilt_backoffs"],
                 "stall_backoffs": stats[i]["stall_backoffs"],
                 "gave_up": stats[i]["gave_up"],
                 "tipped_over": bool(sim.tipped[i]),

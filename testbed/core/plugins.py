@@ -42,6 +42,9 @@ class Context:
     """Map resolution in metres per cell; None = the component's own (a learned preset's)."""
     seed: int = 0
     """Trial seed; a component draws its random numbers from generators derived from it."""
+    robot: int = 0
+    """Index of the robot a per-robot component (a planner) serves: with `seed`, it keys the
+    component's own generator (e.g. ``numpy.random.SeedSequence([seed, robot])``)."""
     device: str = "cpu"
     """Where networks run: cpu, cuda, cuda:N or auto."""
     weights: Path | None = None

@@ -52,7 +52,8 @@ def _groups(text: str) -> dict[str, str]:
 def test_fourcnet_help_lists_every_subcommand(capsys, monkeypatch):
     out = _help(capsys, monkeypatch, ["--help"])
     names = [c.name for c in COMMANDS]
-    assert names == ["run", "view", "study", "train", "data", "eval", "build-db", "serve", "robot"]
+    assert names == ["run", "view", "study", "train", "data", "eval", "build-db", "serve", "robot",
+                     "predictors", "planners", "compare"]
     for c in COMMANDS:
         assert re.search(rf"^  {re.escape(c.name)} +{re.escape(c.help)}$", out, re.M), c.name
 

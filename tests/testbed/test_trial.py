@@ -27,8 +27,8 @@ def test_two_robot_trial_finishes_explores_and_keeps_budgets(small_trial):
         # about half of the sparse world's 15 and 30 m oracle trials, and in this one.
         assert r["obstacle_contact_ticks"] <= 5
         assert not r["tipped_over"] and not r["gave_up"]
-        # The guards' back-offs are counted; in this open world no wheel is ever held.
-        assert r["stall_backoffs"] == 0 and r["tilt_backoffs"] == 0
+        # The stall guard's back-offs are counted; in this open world no wheel is ever held.
+        assert r["stall_backoffs"] == 0
         assert r["distance"] > 1.0
         assert {"mse_unobserved", "oiou_unobserved", "mse_map", "oiou_map"} <= set(r["prediction"])
     on_disk = json.loads((run / "summary.json").read_text())

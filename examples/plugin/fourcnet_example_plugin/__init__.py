@@ -10,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from planner.config import PlannerConfig
+from planner.nearest import NearestCycle, NearestFrontier
+from planner.policy import ExplorationPolicy
 from predictor.base import Prediction, check_batch
 from testbed.core.plugins import Context, component
 
@@ -48,3 +51,37 @@ class NearestFill:
 def nearest_fill(ctx: Context) -> NearestFill:
     """Return the nearest-fill predictor on the trial's grid."""
     return NearestFill(ctx.resolution)
+
+
+class RandomFrontier(NearestFrontier):
+    """The core nearest-frontier planner's goals (one per reachable frontier cluster), ranked
+    in a random order drawn from the robot's own seeded generator instead of by distance."""
+
+    def __init__(self, config: PlannerConfig, rng: np.random.Generator) -> None:
+        super().__init__(config)
+        self.rng = rng
+
+    def cycle(self, belief, field, energy_left):
+        """Return the scorer of one planning cycle."""
+        return RandomCycle(self.config, belief, field, self.rng)
+
+
+class RandomCycle(NearestCycle):
+    """One planning cycle of `RandomFrontier`."""
+
+    def __init__(self, config, belief, field, rng: np.random.Generator) -> None:
+        super().__init__(config, belief, field)
+        self.rng = rng
+
+    def candidates(self, frontiers, skip_near=None):
+        """Return the nearest-frontier candidates in a random order."""
+        found = super().candidates(frontiers, skip_near)
+        return [found[i] for i in self.rng.permutation(len(found))]
+
+
+@component(tier="plugin", summary="example: a random reachable frontier (seeded per robot)")
+def random_frontier(ctx: Context) -> ExplorationPolicy:
+    """Return one robot's random-frontier planner: the core navigation, a random goal."""
+    config = ctx.config if ctx.config is not None else PlannerConfig()
+    rng = np.random.default_rng(np.random.SeedSequence([ctx.seed, ctx.robot, 0x7A11D]))
+    return ExplorationPolicy(config, RandomFrontier(config, rng))

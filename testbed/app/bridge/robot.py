@@ -243,7 +243,7 @@ class RobotStack:
         self.predictor = registry.make(
             cfg.predictor, self.grid, resolution=self.grid.resolution, seed=cfg.seed
         )
-        self.policy = make_planner(cfg, self.grid.resolution)
+        self.policy = make_planner(cfg, self.grid.resolution, self.stack.robot_id)
         mode = self.stack.planning
         self.sync_planning = mode == "sync" or (mode == "auto" and self._config.get("lockstep"))
         self.angles = cfg.sim.world.lidar.angles
