@@ -18,7 +18,7 @@ import numpy as np
 
 from predictor import metrics
 from predictor.data.store import MapDataset
-from predictor.learned import MPNFourCNet
+from predictor.fourcnet import MPNFourCNet
 from testbed.core.runio import write_json_atomic
 
 SETTINGS = [(1, 1), (2, 1), (4, 1), (8, 1), (30, 1), (1, 4), (1, 8)]

@@ -30,7 +30,7 @@ import torch
 from predictor import registry
 from predictor.consistency import sample, sample_steps
 from predictor.forward import map_forward, mpn_cond, obstacle_logits, reg_forward
-from predictor.learned import MapNetFourCNet, MPNFourCNet
+from predictor.fourcnet import MapNetFourCNet, MPNFourCNet
 from testbed.core.runio import write_json_atomic
 
 

@@ -37,7 +37,7 @@ def oracle_heights(ctx: Context) -> Predictor:
 def fourcnet_sep(ctx: Context) -> Predictor:
     """Return the separate-head 4CNet: unet-reg's map, the obstacle head's decisions, the
     CN."""
-    from predictor.learned import SeparateHeadFourCNet
+    from predictor.fourcnet import SeparateHeadFourCNet
 
     return SeparateHeadFourCNet("4cnet-sep", resolution=ctx.resolution, seed=ctx.seed,
                                 device=ctx.device, root=ctx.weights)

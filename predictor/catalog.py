@@ -125,7 +125,7 @@ def taem(ctx: Context) -> Predictor:
 def fourcnet(ctx: Context) -> Predictor:
     """Return the shipped 4CNet: the fine-tuned map network with its obstacle decisions and
     the confidence network."""
-    from predictor.learned import MapNetFourCNet
+    from predictor.fourcnet import MapNetFourCNet
 
     return MapNetFourCNet("4cnet", map_stem=SHIPPED_MAP_NET, **_learned_kw(ctx))
 
@@ -134,7 +134,7 @@ def fourcnet(ctx: Context) -> Predictor:
                                 "uncertainty)")
 def fourcnet_nocn(ctx: Context) -> Predictor:
     """Return the shipped 4CNet without the confidence network (the paper's 4CNet-C-E)."""
-    from predictor.learned import MapNetFourCNet
+    from predictor.fourcnet import MapNetFourCNet
 
     return MapNetFourCNet("4cnet-nocn", map_stem=SHIPPED_MAP_NET, use_cn=False,
                           **_learned_kw(ctx))
@@ -145,7 +145,7 @@ def fourcnet_nocn(ctx: Context) -> Predictor:
 def fourcnet_cm(ctx: Context) -> Predictor:
     """Return 4CNet with the consistency MPN ``mpn`` (the mean of its samples refining the
     unet-reg prior), the obstacle head and the confidence network."""
-    from predictor.learned import MPNFourCNet
+    from predictor.fourcnet import MPNFourCNet
 
     return MPNFourCNet("4cnet-cm", stem="mpn", obstacle_head=True, **_learned_kw(ctx))
 
@@ -154,7 +154,7 @@ def fourcnet_cm(ctx: Context) -> Predictor:
                                 "(mpn_paper) and the CN")
 def fourcnet_paper(ctx: Context) -> Predictor:
     """Return 4CNet with the paper-recipe MPN ``mpn_paper`` and the confidence network."""
-    from predictor.learned import MPNFourCNet
+    from predictor.fourcnet import MPNFourCNet
 
     return MPNFourCNet("4cnet-paper", stem="mpn_paper", obstacle_head=False,
                        **_learned_kw(ctx))

@@ -227,7 +227,7 @@ def _predictor_of(ns: PredictedArgs, resolution: float):
     if ns.predictor is not None:
         return registry.make(ns.predictor, None, resolution=resolution, seed=ns.seed,
                              weights=ns.weights_dir)
-    from predictor.learned import MapNetFourCNet, MPNFourCNet
+    from predictor.fourcnet import MapNetFourCNet, MPNFourCNet
 
     if ns.map_stem is not None:
         return MapNetFourCNet(ns.map_stem, resolution=resolution, seed=ns.seed, use_cn=False,

@@ -69,7 +69,7 @@ def calibrate_head(
     """
     from predictor import metrics
     from predictor.forward import obstacle_logits
-    from predictor.learned import _tensors, head_combine
+    from predictor.learned import batch_tensors, head_combine
 
     logits = logits or obstacle_logits
     s = calibration_set(val)
@@ -77,7 +77,7 @@ def calibrate_head(
     n = len(truth)
     dev = next(net.parameters()).device
     with torch.no_grad():
-        b = _tensors(obs, mask, traj_img)
+        b = batch_tensors(obs, mask, traj_img)
         on_dev = {k: v.to(dev) for k, v in b.items()}
         prob = torch.sigmoid(logits(net, traj.to(dev), on_dev)).cpu()
     if mpn is None:

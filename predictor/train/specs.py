@@ -290,7 +290,7 @@ def _map_predictor(
 ) -> Predictor:
     """4cnet's map network alone (its map, no obstacle decisions, no CN): what the map
     threshold and the obstacle threshold are fitted on."""
-    from predictor.learned import MapNetFourCNet
+    from predictor.fourcnet import MapNetFourCNet
 
     return MapNetFourCNet(
         stem, preset.name, None, seed, use_cn=False, map_stem=stem, obstacle_decisions=False,
@@ -309,7 +309,7 @@ def mpn_predictor(
     """Return the MPN ``stem``'s own map as a predictor (no CN, no obstacle head) on
     ``device``: what D_PM holds, and what the thresholds of the MPN and the head are fitted
     on."""
-    from predictor.learned import MPNFourCNet
+    from predictor.fourcnet import MPNFourCNet
 
     return MPNFourCNet(
         stem, preset.name, None, seed, use_cn=False, stem=stem, obstacle_head=False, root=root,

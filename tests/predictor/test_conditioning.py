@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import torch
 
-from predictor import learned
+from predictor import fourcnet, learned
 from predictor.consistency import SIGMA_MAX, Denoiser
 from predictor.forward import from_signed, mpn_cond, reg_forward
 from predictor.models import AEMConfig, EncoderConfig, MPNConfig
@@ -103,7 +103,7 @@ def _fresh_mpn(token_dim: int, cond: str = "cross") -> Denoiser:
 def _mpn_predict(encoder, mpn, scene: dict, key: str) -> np.ndarray:
     """Return a fresh 4CNet-MPN predictor's map (seed 0, first call) for trajectory ``key``."""
     nets = {"traj_encoder": (encoder, {}), "mpn": (mpn, {"config": {"prior": False}})}
-    p = learned.MPNFourCNet("mpn", seed=0, use_cn=False, stem="mpn", obstacle_head=False,
+    p = fourcnet.MPNFourCNet("mpn", seed=0, use_cn=False, stem="mpn", obstacle_head=False,
                             given=nets)
     return p.predict(scene["obs"], scene["mask"], scene[key]).image
 
@@ -194,7 +194,7 @@ def shipped() -> dict[str, tuple[torch.nn.Module, dict]]:
 
 def _shipped_mpn_predict(nets: dict, scene: dict, key: str) -> np.ndarray:
     """Return the shipped MPN's own map (the MPN refining unet-reg; no CN, no head)."""
-    p = learned.MPNFourCNet("mpn", seed=0, use_cn=False, stem="mpn", obstacle_head=False,
+    p = fourcnet.MPNFourCNet("mpn", seed=0, use_cn=False, stem="mpn", obstacle_head=False,
                             given=nets)
     return p.predict(scene["obs"], scene["mask"], scene[key]).image
 

@@ -150,7 +150,7 @@ def test_mpn_ablation_flags_and_recalibration_on_the_validation_maps(data, tmp_p
     assert again["calibration"]["split"] == "val" and again["sha256"] == side["sha256"]
     assert 0.4 <= again["threshold"] <= 0.9 and "mse_unobserved" in again["held_out"]
     # The MPN pipeline reads its sampling defaults from the sidecar: 4 one-step samples.
-    from predictor.learned import MapNetFourCNet, MPNFourCNet, SeparateHeadFourCNet
+    from predictor.fourcnet import MapNetFourCNet, MPNFourCNet, SeparateHeadFourCNet
 
     cm = MPNFourCNet(resolution=7.5 / 32, root=w, use_cn=False, obstacle_head=False)
     assert (cm.samples, cm.steps, cm.threshold) == (4, 1, again["threshold"])

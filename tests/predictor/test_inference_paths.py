@@ -88,7 +88,7 @@ def test_aem_slides_over_a_30_m_map_without_stretching_it():
 
 
 def test_shipped_4cnet_skips_the_mpn_and_4cnet_cm_samples_it_on_the_prior():
-    from predictor.learned import MapNetFourCNet, MPNFourCNet, SeparateHeadFourCNet
+    from predictor.fourcnet import MapNetFourCNet, MPNFourCNet, SeparateHeadFourCNet
 
     obs, mask, traj = _maps(2)
     shipped = registry.make("4cnet", resolution=0.1)

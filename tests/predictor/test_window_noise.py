@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from predictor.learned import MPNFourCNet, load_network, window_seed
+from predictor.fourcnet import MPNFourCNet
+from predictor.learned import load_network, window_seed
 
 
 @pytest.fixture(scope="module")
