@@ -24,7 +24,7 @@ _SUBSTEP = 0.25  # cells between samples along a line of sight
 
 
 @lru_cache(maxsize=16)
-def ray_table(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
+def sight_lines(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(targets int[K, 2], lines int[K, L, 2])`` row/col offsets for a disc.
 
     `targets` are the cells whose centre lies within `radius_cells` of the origin cell's
@@ -56,9 +56,9 @@ def ray_table(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=16)
 def _disc(radius_cells: float) -> np.ndarray:
-    """Return a bool ``[2r + 1, 2r + 1]`` disc, r = floor(radius): `ray_table`'s targets and
+    """Return a bool ``[2r + 1, 2r + 1]`` disc, r = floor(radius): `sight_lines`'s targets and
     the origin (what `visible` can return around a viewpoint)."""
-    targets, _ = ray_table(radius_cells)
+    targets, _ = sight_lines(radius_cells)
     r = int(math.floor(radius_cells))
     disc = np.zeros((2 * r + 1, 2 * r + 1), dtype=bool)
     disc[targets[:, 0] + r, targets[:, 1] + r] = True
@@ -68,12 +68,12 @@ def _disc(radius_cells: float) -> np.ndarray:
 
 @lru_cache(maxsize=32)
 def _flat_table(radius_cells: float, cols: int) -> tuple[np.ndarray, np.ndarray, int]:
-    """Return `ray_table`'s offsets flattened for a grid of `cols` columns.
+    """Return `sight_lines`'s offsets flattened for a grid of `cols` columns.
 
     ``(flat targets int[K], flat lines int[K, L], r)``: ``row * cols + col`` of each offset,
     so one gather on the raveled grid tests every line; `r` is the disc's reach in cells.
     """
-    targets, lines = ray_table(radius_cells)
+    targets, lines = sight_lines(radius_cells)
     flat_targets = targets[:, 0] * cols + targets[:, 1]
     flat_lines = lines[..., 0] * cols + lines[..., 1]
     return flat_targets, flat_lines, int(math.floor(radius_cells))
@@ -96,7 +96,7 @@ def visible(
     if r <= r0 < rows - r and r <= c0 < cols - r:  # the whole disc lies inside the grid
         keep = np.flatnonzero(cand[base + flat_targets])
     else:
-        targets, _ = ray_table(float(radius_cells))  # cached: the offsets' rows and columns
+        targets, _ = sight_lines(float(radius_cells))  # cached: the offsets' rows and columns
         tr = targets[:, 0] + r0
         tc = targets[:, 1] + c0
         inb = np.flatnonzero((tr >= 0) & (tr < rows) & (tc >= 0) & (tc < cols))

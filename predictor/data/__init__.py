@@ -14,20 +14,20 @@ from predictor.data.generate import generate, make_map_samples, split_maps
 from predictor.data.predicted import generate_predicted
 from predictor.data.presets import DataPreset
 from predictor.data.store import GENERATOR_VERSION, DatasetError, MapDataset, describe
-from predictor.data.visibility import RayTable, observe_along, ray_table, visible_cells
+from predictor.data.visibility import BeamTable, beam_table, observe_along, visible_cells
 
 __all__ = [
     "GENERATOR_VERSION",
     "DataPreset",
     "DatasetError",
     "MapDataset",
-    "RayTable",
+    "BeamTable",
     "describe",
     "generate",
     "generate_predicted",
     "make_map_samples",
     "observe_along",
-    "ray_table",
+    "beam_table",
     "split_maps",
     "visible_cells",
 ]

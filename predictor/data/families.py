@@ -7,7 +7,7 @@ networks (``fourcnet data generate --family NAME``; mix them with ``fourcnet tra
 
 - ``sparse``: the preset's own terrain (Diamond-Square, persistence 0.55; bushes, trunk
   clusters and bent beds on 9 % of the area) — the D_MT every shipped network trained on.
-- ``garden``: the exploration study's ``garden`` world (``runs/worlds/garden.toml``, a test
+- ``garden``: the exploration study's ``garden`` world (``assets/worlds/garden.toml``, a test
   keeps the two equal): hedges, flower-bed combs, groves, bushes and trunks on 20 % of the
   area, three in ten grown onto another; 60 % of the relief in smooth hills.
 - ``rocky``: a family held out from training to measure generalisation: angular boulders and

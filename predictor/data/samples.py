@@ -32,7 +32,7 @@ from scipy import ndimage
 
 from predictor.data.families import family_terrain
 from predictor.data.presets import DataPreset
-from predictor.data.visibility import RayTable, observe_along, ray_table
+from predictor.data.visibility import BeamTable, beam_table, observe_along
 from testbed.core.grid import astar, inflate_obstacles
 from testbed.world.comms import thin
 from testbed.world.terrain import Terrain
@@ -52,7 +52,7 @@ class MapContext:
     """Obstacles inflated by the robot radius, bool ``[S, S]``."""
     free_cells: np.ndarray
     """int ``[N, 2]`` cells of the largest 4-connected free region (all mutually reachable)."""
-    table: RayTable
+    table: BeamTable
     """The LiDAR disc of the preset."""
 
 
@@ -70,7 +70,7 @@ def map_context(preset: DataPreset, terrain_seed: int) -> MapContext:
         )
     sizes = np.bincount(labels.ravel())[1:]
     free_cells = np.argwhere(labels == 1 + int(np.argmax(sizes)))
-    table = ray_table(preset.lidar_range_cells, preset.lidar_rays)
+    table = beam_table(preset.lidar_range_cells, preset.lidar_rays)
     return MapContext(terrain, truth, blocked, free_cells, table)
 
 

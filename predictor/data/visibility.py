@@ -4,7 +4,7 @@ A beam leaves the centre of the robot's cell and marches outwards; every cell it
 within the LiDAR range is observed, up to and including the first obstacle cell it enters
 (the cell the beam hits), and nothing behind it. The world's edge stops a beam (walls fence
 the world). Because every pose is a cell centre, the cells a beam crosses relative to its
-pose are the same everywhere: `ray_table` computes them once (exact up to 1/200 of a cell,
+pose are the same everywhere: `beam_table` computes them once (exact up to 1/200 of a cell,
 the sampling step of the beam), and `observe_along` looks up a whole batch of poses at once.
 
 This mirrors `testbed.world.mapping` (cells a beam passes over are observed; the cell hit on an
@@ -23,7 +23,7 @@ _CHUNK = 48  # poses looked up per vectorised batch
 
 
 @dataclass(frozen=True)
-class RayTable:
+class BeamTable:
     """The cells each beam of a disc crosses, relative to the pose cell, nearest first.
 
     offsets: int32 ``[rays, K, 2]`` of ``(d_row, d_col)``; ``offsets[:, 0]`` is the pose cell.
@@ -37,11 +37,11 @@ class RayTable:
 
 
 @lru_cache(maxsize=8)
-def ray_table(range_cells: float, rays: int) -> RayTable:
-    """Return the `RayTable` of `rays` beams (angles ``2 pi i / rays``) of range `range_cells`."""
+def beam_table(range_cells: float, rays: int) -> BeamTable:
+    """Return the `BeamTable` of `rays` beams (angles ``2 pi i / rays``) of range `range_cells`."""
     if range_cells <= 0 or rays < 1:
         raise ValueError(
-            f"ray_table needs range_cells > 0 and rays >= 1, got {range_cells}, {rays}"
+            f"beam_table needs range_cells > 0 and rays >= 1, got {range_cells}, {rays}"
         )
     t = np.arange(0.0, range_cells + 1e-12, _MARCH_STEP)
     ang = 2.0 * np.pi * np.arange(rays) / rays
@@ -62,10 +62,10 @@ def ray_table(range_cells: float, rays: int) -> RayTable:
         valid[i, : len(b)] = True
     offsets.setflags(write=False)
     valid.setflags(write=False)
-    return RayTable(offsets=offsets, valid=valid, range_cells=float(range_cells))
+    return BeamTable(offsets=offsets, valid=valid, range_cells=float(range_cells))
 
 
-def visible_cells(obstacles: np.ndarray, poses: np.ndarray, table: RayTable) -> np.ndarray:
+def visible_cells(obstacles: np.ndarray, poses: np.ndarray, table: BeamTable) -> np.ndarray:
     """Return bool ``[P, rays, K]``: which table cells each pose ``[P, (row, col)]`` observes.
 
     A beam observes its cells up to and including the first obstacle cell; a cell outside
@@ -75,7 +75,7 @@ def visible_cells(obstacles: np.ndarray, poses: np.ndarray, table: RayTable) -> 
 
 
 def _cast(
-    obstacles: np.ndarray, poses: np.ndarray, table: RayTable
+    obstacles: np.ndarray, poses: np.ndarray, table: BeamTable
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(visible bool [P, rays, K], flat cell index int32 [P, rays, K])``."""
     rows, cols = obstacles.shape
@@ -94,7 +94,7 @@ def _cast(
 def observe_along(
     obstacles: np.ndarray,
     poses: np.ndarray,
-    table: RayTable,
+    table: BeamTable,
     observed: np.ndarray,
     target_cells: int,
 ) -> int:

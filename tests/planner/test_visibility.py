@@ -9,7 +9,7 @@ from planner.belief import Belief, cost_field
 from planner.config import PlannerConfig
 from planner.frontiers import find_frontiers
 from planner.lanes import lane_axis, lane_indices
-from planner.lineofsight import SweepGain, ray_table, viewpoints, visible, visible_reference
+from planner.lineofsight import SweepGain, sight_lines, viewpoints, visible, visible_reference
 from planner.policy import ExplorationPolicy
 from planner.territory import team_territories, territory_mask, territory_masks
 from planner.visibility import VisibilityCycle, deep_goals, sweep_gain
@@ -46,8 +46,8 @@ def test_fast_visibility_matches_the_line_marching_twin(seed):
         assert np.array_equal(fast, visible_reference(grid, view, 15.0)), view
 
 
-def test_ray_table_covers_the_disc_and_lines_stay_inside_it():
-    targets, lines = ray_table(15.0)
+def test_sight_lines_cover_the_disc_and_stay_inside_it():
+    targets, lines = sight_lines(15.0)
     assert len(targets) == int((np.hypot(*np.mgrid[-15:16, -15:16]) <= 15).sum()) - 1
     assert (np.hypot(lines[..., 0], lines[..., 1]) <= 15.0 + 1e-9).all()
 
