@@ -20,9 +20,9 @@ install: $(STAMP)
 
 PLUGIN := examples/plugin
 
-$(STAMP): pyproject.toml setup.py Makefile requirements-nodeps.txt $(wildcard $(PLUGIN)/pyproject.toml)
+$(STAMP): pyproject.toml setup.py Makefile requirements-nodeps.txt $(PLUGIN)/pyproject.toml
 	python3 -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet --upgrade pip "setuptools>=77"
 	$(PY) -m pip install --quiet '$(TORCH)'
 	$(PY) -m pip install --quiet -e '.[dev]'
 	# These two depend on torch/torchvision: --no-deps keeps the CPU torch and skips
@@ -30,8 +30,7 @@ $(STAMP): pyproject.toml setup.py Makefile requirements-nodeps.txt $(wildcard $(
 	$(PY) -m pip install --quiet --no-deps -r requirements-nodeps.txt
 	# The example plugin package: the tests run its predictor and planner through the
 	# entry points, as any pip-installed plugin.
-	if [ -d $(PLUGIN) ]; then \
-		$(PY) -m pip install --quiet --no-deps --no-build-isolation -e $(PLUGIN); fi
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e $(PLUGIN)
 	touch $@
 
 clean:

@@ -28,7 +28,7 @@ CASES = [
      ["--predictor", "npe", "--layout", "center", "--seed", "2", *TABLE2]),
     ("table2/4cnet__hilly-garden-15x15__r3__random__medium__s3",
      ["--predictor", "4cnet", "--layout", "random", "--seed", "3", *TABLE2]),
-    ("paper_planner/oracle__hilly-garden-15x15__r3__opposite__medium__s4",
+    ("paper_planner/oracle__hilly-garden-15x15__r3__opposite__medium__s4__p-paper",
      ["--predictor", "oracle", "--planner", "paper", "--layout", "opposite", "--seed", "4",
       *TABLE2]),
     ("default/4cnet__sparse-15x15__r3__opposite__medium__s0", []),
