@@ -10,7 +10,7 @@ swath), and spent on goals later abandoned, each in % of the energy used.
 Run from the repository root::
 
     .venv/bin/python -m benchmarks.exploration_energy [--worlds sparse,garden] [--seeds 0,1]
-        [--budgets low,medium,high] [--predictors oracle,npe] [--utility visibility]
+        [--budgets low,medium,high] [--predictors oracle,npe] [--planner visibility]
 
 Prints a table and writes JSON (default ``benchmarks/out/exploration_energy.json``).
 """
@@ -66,7 +66,7 @@ def run_cell(
     budget: str,
     predictor: str,
     seeds: list[int],
-    utility: str,
+    planner_name: str,
     out_root: Path,
     planner: dict | None = None,
 ) -> dict:
@@ -82,9 +82,9 @@ def run_cell(
                 "layout": layout,
                 "seed": seed,
                 "record": False,
-                "study": f"energy-{utility}",
+                "study": f"energy-{planner_name}",
                 "terrain": {"size": [size, size]},
-                "planner": utility,
+                "planner": planner_name,
                 "planning": planner or {},
             }
         )
@@ -101,7 +101,7 @@ def run_cell(
         "size": f"{size:g}x{size:g}",
         "budget": budget,
         "predictor": predictor,
-        "utility": utility,
+        "planner": planner_name,
         "trials": len(rows),
         "coverage": float(cov.mean()),
         "coverage_std": float(cov.std()),
@@ -125,7 +125,7 @@ def main() -> None:
     p.add_argument("--predictors", default="oracle,npe")
     p.add_argument("--seeds", default="0,1")
     p.add_argument(
-        "--utility", default="visibility", help="planner: visibility, paper, nearest-frontier"
+        "--planner", default="visibility", help="planner name (fourcnet planners lists them)"
     )
     p.add_argument(
         "--planning",
@@ -159,7 +159,7 @@ def main() -> None:
             _csv(args.worlds), _csv(args.budgets), _csv(args.predictors)
         ):
             row = run_cell(
-                world, args.size, budget, pred, seeds, args.utility, Path(tmp), planner
+                world, args.size, budget, pred, seeds, args.planner, Path(tmp), planner
             )
             rows.append(row)
             print(

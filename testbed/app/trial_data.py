@@ -15,8 +15,8 @@ from the same trial config (resumable). The split is by heights: every trial of 
 ``test_every``-th group of trials with the same terrain heights (same seed and terrain
 fields but the obstacles, `heights_groups`; ``garden`` and ``dense-garden`` of one seed are
 one group) is held out, so no held-out sample shows hills a network trained on (its
-samples are the val/test maps). Before session 6 the split was by world and seed, which
-leaked shared heights. The observed *image* of
+samples are the val/test maps); a split by world and seed alone would leak shared heights
+between the splits. The observed *image* of
 a sample is ``truth * mask`` (the store's convention), so LiDAR height noise of the robot's
 own map is not kept; masks, coverage and received trajectories are the robot's own.
 """

@@ -312,7 +312,7 @@ class StagedRun:
         if self.stage is None:
             raise RuntimeError("StagedRun.commit outside its with-block")
         if self.final.exists() and not self.overwrite:
-            refuse_complete(self.final)  # appeared while we ran: only a non-locking writer
+            refuse_complete(self.final)  # appeared during the run: only a non-locking writer
         if self.final.exists():
             if not _exchange(self.stage, self.final):
                 old = self.final.with_name(f"{STAGING_PREFIX}{self.final.name}-old-{os.getpid()}")

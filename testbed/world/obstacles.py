@@ -32,8 +32,7 @@ class ObstacleConfig:
     fraction: float = 0.09
     """Share of the world area covered by obstacle footprints, in [0, 1] (generated worlds:
     [0, 0.4]). Placement reaches it within 0.5 percentage points (or overshoots by at most one
-    obstacle when none small enough fits the last gap) or raises ConfigError. 0.09 keeps the
-    sparse world of sessions 1-2, whose placement gave up at 7.7-10.2 % (mean 9.5 %)."""
+    obstacle when none small enough fits the last gap) or raises ConfigError."""
     height: float = OBSTACLE_HEIGHT
     """Obstacle height above the terrain in metres (paper: 0.7, not traversable)."""
     min_gap: float = 0.7
@@ -74,7 +73,7 @@ class ObstacleConfig:
     """Probability in [0, 1] that a wall between two rooms is left out (rooms only)."""
     patches: float = 0.0
     """Thickets: share of the world area, in [0, 0.8], that lies in dense patches (0 = none,
-    every obstacle placed anywhere, the behaviour before session 12). The patches are the
+    every obstacle placed anywhere). The patches are the
     cells where a smooth random field (white noise blurred over `patch_radius`) is highest;
     `clustered` of the obstacle area is placed inside them first, the rest anywhere. Open
     meadows between thickets: ground that a robot which knows (or predicts) the map sweeps

@@ -55,8 +55,8 @@ class WorldConfig:
     """Physics timestep in seconds (500 Hz)."""
     tile_cells: int = 10
     """Heightfield tile edge in grid cells; tiling keeps ray casts from walking the whole grid.
-    10 since session 7 (30 before): on 0-1 m hills the LiDAR rides inside the tiles' boxes and
-    a scan costs 2.1 ms against 3.7 ms at 30; on 0-0.3 m terrain 0.9 against 0.75 ms
+    On 0-1 m hills the LiDAR rides inside the tiles' boxes, where small tiles pay: a scan
+    costs 2.1 ms at 10 against 3.7 ms at 30; on 0-0.3 m terrain 0.9 against 0.75 ms
     (`python -m benchmarks.scan_speed`)."""
     settle_time: float = 0.3
     """Seconds simulated with zero commands after placing robots, so they rest on the terrain."""

@@ -174,7 +174,7 @@ def test_lockstep_reproduces_the_in_process_trial(in_process: dict, tmp_path: Pa
 def test_free_running_stacks_stay_close_to_the_in_process_trial(
     in_process: dict, tmp_path: Path
 ) -> None:
-    summary, stacks = _bridged(tmp_path, ["--rate", "5"], ["--planning", "sync"])
+    summary, stacks = _bridged(tmp_path, ["--rate", "5"], ["--plan-mode", "sync"])
     _check_common(summary, stacks)
     assert summary["real_time_factor"] > 4.0
     floor = FREE_RUNNING_SHARE * in_process["team_coverage"]

@@ -234,5 +234,5 @@ def test_loopback_by_default_and_config_errors_name_the_field() -> None:
         NetConfig(connect=("127.0.0.1:7447",))
     with pytest.raises(ConfigError, match="ServeConfig.rate"):
         ServeConfig(rate=0.0)
-    with pytest.raises(ConfigError, match="StackConfig.planning"):
-        StackConfig(planning="later")
+    with pytest.raises(ConfigError, match="StackConfig.plan_mode"):
+        StackConfig(plan_mode="later")

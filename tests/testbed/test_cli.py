@@ -153,10 +153,10 @@ def test_repeatable_flags_are_not_split_at_commas():
 
 
 def test_robot_planner_flags_override_only_what_is_given():
-    argv = ["--id", "1", "--planning.navigation.max-speed", "0.3", "--planning", "sync",
+    argv = ["--id", "1", "--planning.navigation.max-speed", "0.3", "--plan-mode", "sync",
             "--planner", "paper"]  # fmt: skip
     args = parse(RobotArgs, argv, "fourcnet robot")
-    assert (args.id, args.planning, args.planner) == (1, "sync", "paper")
+    assert (args.id, args.plan_mode, args.planner) == (1, "sync", "paper")
     assert flag_overrides(args, argv, "planner_fields") == {"navigation": {"max_speed": 0.3}}
     assert args.net.connect == ("tcp/127.0.0.1:7447",)
 

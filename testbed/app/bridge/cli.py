@@ -63,7 +63,7 @@ class RobotArgs:
     """Send cmd_vel as geometry_msgs/Twist instead of TwistStamped."""
     config_timeout: float = 60.0
     """Wall seconds to wait for the bridge's trial config."""
-    planning: Literal["auto", "sync", "async"] = "auto"
+    plan_mode: Literal["auto", "sync", "async"] = "auto"
     """Plan in the control loop (sync) or beside it (async); auto: sync in lockstep."""
     predictor: str | None = None
     """Override the served trial's predictor (a name as in `fourcnet run --predictor`)."""
@@ -152,7 +152,7 @@ def main_robot(argv: list[str], prog: str = "fourcnet robot") -> int:
         robot_id=args.id,
         stamped=not args.twist,
         config_timeout=args.config_timeout,
-        planning=args.planning,
+        plan_mode=args.plan_mode,
     )
     summary = RobotStack(stack, args.net, overrides).run()
     _write_summary(args.summary, summary)

@@ -62,7 +62,7 @@ class StackConfig:
     """Send cmd_vel as geometry_msgs/TwistStamped (Clearpath's Jazzy driver); False = Twist."""
     config_timeout: float = 60.0
     """Wall seconds to wait for the bridge's trial config before giving up."""
-    planning: Literal["auto", "sync", "async"] = "auto"
+    plan_mode: Literal["auto", "sync", "async"] = "auto"
     """sync: plan inside the control loop (planning takes no simulated time, as in-process);
     async: plan in a thread while control follows the held path (Nav2-style); auto: sync
     when the bridge runs in lockstep, else async."""
@@ -71,4 +71,4 @@ class StackConfig:
         n = type(self).__name__
         check_range(n, "robot_id", self.robot_id, 0, 31)
         check_range(n, "config_timeout", self.config_timeout, 0.0, 3600.0, lo_open=True)
-        check_choice(n, "planning", self.planning, ("auto", "sync", "async"))
+        check_choice(n, "plan_mode", self.plan_mode, ("auto", "sync", "async"))

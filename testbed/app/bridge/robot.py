@@ -244,7 +244,7 @@ class RobotStack:
             cfg.predictor, self.grid, resolution=self.grid.resolution, seed=cfg.seed
         )
         self.policy = make_planner(cfg, self.grid.resolution, self.stack.robot_id)
-        mode = self.stack.planning
+        mode = self.stack.plan_mode
         self.sync_planning = mode == "sync" or (mode == "auto" and self._config.get("lockstep"))
         self.angles = cfg.sim.world.lidar.angles
         self._warm_up()
