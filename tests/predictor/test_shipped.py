@@ -139,7 +139,7 @@ def test_shipped_weights_were_trained_with_the_encoders_shipped_beside_them():
 
 def test_every_shipped_weights_file_is_loaded_by_a_registered_predictor(monkeypatch):
     """The shipped folder holds only weights some registered predictor loads."""
-    from predictor import learned
+    from predictor import fourcnet, learned
     from predictor.weights import WEIGHTS_DIR
 
     loaded: set[str] = set()
@@ -150,6 +150,7 @@ def test_every_shipped_weights_file_is_loaded_by_a_registered_predictor(monkeypa
         return load(stem, *args, **kwargs)
 
     monkeypatch.setattr(learned, "load_network", spy)
+    monkeypatch.setattr(fourcnet, "load_network", spy)
     for name in registry.names():
         if name != "db" and not registry.needs_world(name):
             registry.make(name)
