@@ -1,0 +1,29 @@
+"""Hostile worlds and teams: budgets at any team size, tiny sensing ranges, worlds without
+room for the team, and worlds too large for this machine."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from testbed.app.trial import Trial, TrialConfig
+
+# One control tick's energy at the planner's top speed (1 m/s) and the 10 Hz control rate.
+STEP_ENERGY = 1.0 * 1.0 * 0.1
+
+
+def _overshoots(cfg: TrialConfig, out: Path) -> list[float]:
+    s = Trial(cfg, out_root=out).run()
+    return [r["energy_used"] - r["energy_budget"] for r in s["robots"]]
+
+
+def test_32_robots_end_within_their_budgets(tmp_path: Path) -> None:
+    # 32 robots on 15 x 15 m have budgets of a few ticks; before, most ended above them by
+    # the braking tick (up to 0.09, 9 %). Passive pushes by teammates stay far below a step.
+    over = _overshoots(TrialConfig(robots=32, max_time=8.0, record=False), tmp_path)
+    assert max(over) <= 0.25 * STEP_ENERGY, over
+
+
+def test_explicit_budget_of_one_is_kept(tmp_path: Path) -> None:
+    cfg = TrialConfig(budget_energy=1.0, max_time=10.0, record=False)
+    over = _overshoots(cfg, tmp_path)
+    assert max(over) <= 0.0, over
