@@ -46,7 +46,7 @@ def sight_lines(radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
             if p != (0, 0) and p != (int(dr), int(dc)) and (not seen or seen[-1] != p):
                 seen.append(p)
         lines.append(seen)
-    length = max(1, max(len(x) for x in lines))
+    length = max(1, max((len(x) for x in lines), default=0))  # no targets under 1 cell
     table = np.zeros((len(lines), length, 2), dtype=np.int64)
     for k, cells in enumerate(lines):
         if cells:

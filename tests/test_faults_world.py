@@ -3,6 +3,8 @@ room for the team, and worlds too large for this machine."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 from testbed.app.trial import Trial, TrialConfig
@@ -27,3 +29,25 @@ def test_explicit_budget_of_one_is_kept(tmp_path: Path) -> None:
     cfg = TrialConfig(budget_energy=1.0, max_time=10.0, record=False)
     over = _overshoots(cfg, tmp_path)
     assert max(over) <= 0.0, over
+
+
+def _cli(*flags: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "testbed.cli", "run", "--no-record", "--no-progress", *flags],
+        capture_output=True, text=True, timeout=timeout,
+    )
+
+
+def test_lidar_range_below_one_cell_is_a_config_error(tmp_path: Path) -> None:
+    proc = _cli("--out", str(tmp_path / "out"), "--max-time", "1",
+                "--sim.world.lidar.range-max", "0.05")
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "lidar.range_max = 0.05" in lines[0] and ">= 0.1 m" in lines[0]
+
+
+def test_planner_sensing_radius_below_one_cell_runs(tmp_path: Path) -> None:
+    proc = _cli("--out", str(tmp_path / "out"), "--max-time", "1",
+                "--planning.utility.sensor-range", "0.05")
+    assert proc.returncode == 0, proc.stderr

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from testbed.core.config import check_range
+from testbed.core.config import ConfigError, check_range
 from testbed.world.comms import Comms, CommsConfig
 from testbed.world.energy import EnergyConfig, EnergyMeter
 from testbed.world.jackal import MAX_SPEED
@@ -106,6 +106,13 @@ class TeamSim:
             raise ValueError(f"{len(budgets)} budgets for {len(starts)} robots")
         self.cfg = cfg
         self.terrain = terrain
+        res = terrain.grid.resolution
+        if cfg.lidar_range < res:
+            raise ConfigError(
+                f"SimConfig.world.lidar.range_max = {cfg.lidar_range:g} m is shorter than one "
+                f"map cell (TerrainConfig.resolution = {res:g} m), so the LiDAR maps nothing; "
+                f"use range_max >= {res:g} m (a coarser world needs a longer range)"
+            )
         ss = np.random.SeedSequence([seed, 0x5E45])
         children = ss.spawn(len(starts))
         # Per robot: one stream for sensing noise, one for radio dropout.
