@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from testbed.app.trial import Trial, TrialConfig
 
 # One control tick's energy at the planner's top speed (1 m/s) and the 10 Hz control rate.
@@ -51,3 +53,25 @@ def test_planner_sensing_radius_below_one_cell_runs(tmp_path: Path) -> None:
     proc = _cli("--out", str(tmp_path / "out"), "--max-time", "1",
                 "--planning.utility.sensor-range", "0.05")
     assert proc.returncode == 0, proc.stderr
+
+
+def test_no_room_for_one_robot_says_what_to_change() -> None:
+    import numpy as np
+
+    from testbed.core.config import ConfigError
+    from testbed.core.maps import GridMap
+    from testbed.world.starts import start_poses
+
+    obstacles = np.ones((20, 20), dtype=bool)
+    obstacles[10, 10] = False  # one free cell, too tight for a Jackal
+    grid = GridMap(heights=np.zeros((20, 20), np.float32), obstacles=obstacles, resolution=0.1)
+    with pytest.raises(ConfigError) as err:
+        start_poses(grid, 1, "opposite", np.random.default_rng(0))
+    msg = str(err.value)
+    assert "only 0" not in msg and "fewer robots" not in msg, msg
+    assert "no robot fits" in msg and "1 of its 400 cells are free" in msg
+    assert "TerrainConfig.size" in msg and "ObstacleConfig.fraction" in msg
+    grid = GridMap(heights=np.zeros((40, 40), np.float32), obstacles=np.zeros((40, 40), bool),
+                   resolution=0.1)
+    with pytest.raises(ConfigError, match=r"robots = 5000 but only 784 cells .* robots <= 784"):
+        start_poses(grid, 5000, "opposite", np.random.default_rng(0))

@@ -41,10 +41,7 @@ def start_poses(
     free = free_start_cells(grid)
     cells = np.argwhere(free)
     if len(cells) < n:
-        raise ConfigError(
-            f"TrialConfig.robots = {n} but the world has only {len(cells)} free start cells; "
-            "use fewer robots, a larger world or a lower obstacle fraction"
-        )
+        raise _no_room(grid, n, len(cells))
     xy = grid.cell_to_world(cells)
     w, h = grid.size
     centre = np.array(grid.origin) + np.array([w, h]) / 2
@@ -60,6 +57,23 @@ def start_poses(
         radius = np.full(2, max(MIN_SEPARATION, MIN_SEPARATION / (2 * np.sin(np.pi / max(n, 2)))))
     targets = centre + np.column_stack([np.cos(ang), np.sin(ang)]) * radius
     return _snap(xy, targets, centre, n)
+
+
+def _no_room(grid: GridMap, n: int, fit: int) -> ConfigError:
+    """Return the error for a world where fewer than ``n`` cells can hold a robot."""
+    w, h = grid.size
+    free = int((~grid.obstacles).sum())
+    where = (
+        f"{fit} cells of the {w:g} x {h:g} m world can hold a robot ({CLEARANCE:.2f} m clear "
+        f"of obstacles, {BORDER:g} m from the edge; {free} of its {grid.obstacles.size} cells "
+        "are free of obstacles)"
+    )
+    bigger = "a larger TerrainConfig.size or a lower ObstacleConfig.fraction"
+    if fit == 0:
+        return ConfigError(f"TrialConfig.robots = {n}: no robot fits, {where}; use {bigger}")
+    return ConfigError(
+        f"TrialConfig.robots = {n} but only {where}; use robots <= {fit}, or {bigger}"
+    )
 
 
 def _snap(
