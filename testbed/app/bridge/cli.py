@@ -100,6 +100,37 @@ def _logging(verbose: bool) -> None:
     )
 
 
+def print_serve_summary(summary: dict[str, Any]) -> None:
+    """Print the served run's outcome: coverage, one line per robot, why it ended early."""
+    print(
+        f"team coverage {summary['team_coverage']:.1f}% in {summary['sim_time']:.1f} s simulated "
+        f"({summary['real_time_factor']:.1f}x real time)"
+    )
+    for r in summary["robots"]:
+        retired = r.get("retired")
+        print(
+            f"  {r['name']}: coverage {r['coverage']:.1f}%, energy {r['energy_used']:.1f}/"
+            f"{r['energy_budget']:.1f}, commands {r['commands']}, watchdog stops "
+            f"{r['watchdog_stops']}, exchanges {r['exchanges']}"
+            + (f", clipped {r['clipped']}" if r.get("clipped") else "")
+            + (f"; retired at {retired['at']:.1f} s: {retired['reason']}" if retired else "")
+        )
+    if summary.get("ended") == "all robots retired":
+        why = ", ".join(
+            f"{r['name']} {r['retired']['reason']} at {r['retired']['at']:.1f} s"
+            for r in summary["robots"]
+            if r.get("retired")
+        )
+        print(
+            f"run ended early at {summary['sim_time']:.1f} of {summary['max_time']:.1f} s "
+            f"simulated: every robot retired ({why})"
+        )
+    if summary["rejected"]:
+        print(f"rejected messages: {json.dumps(summary['rejected'])}")
+    if summary.get("clipped"):
+        print(f"clipped commands (beyond the Jackal's limits): {json.dumps(summary['clipped'])}")
+
+
 def main_serve(argv: list[str], prog: str = "fourcnet serve") -> int:
     """Run ``fourcnet serve``; return the exit code."""
     from testbed.app.bridge.server import BridgeServer
@@ -117,18 +148,7 @@ def main_serve(argv: list[str], prog: str = "fourcnet serve") -> int:
     )
     summary = server.run()
     _write_summary(args.summary, summary)
-    print(
-        f"team coverage {summary['team_coverage']:.1f}% in {summary['sim_time']:.1f} s simulated "
-        f"({summary['real_time_factor']:.1f}x real time)"
-    )
-    for r in summary["robots"]:
-        print(
-            f"  {r['name']}: coverage {r['coverage']:.1f}%, energy {r['energy_used']:.1f}/"
-            f"{r['energy_budget']:.1f}, commands {r['commands']}, watchdog stops "
-            f"{r['watchdog_stops']}, exchanges {r['exchanges']}"
-        )
-    if summary["rejected"]:
-        print(f"rejected messages: {json.dumps(summary['rejected'])}")
+    print_serve_summary(summary)
     return 0
 
 

@@ -5,6 +5,12 @@ The file follows the MCAP ``ros2`` profile as rosbag2 writes it: one schema per 
 (message encoding ``cdr``), each record the exact CDR bytes that crossed the wire. Log time
 is simulation time (ns), so a replay lines up with ``/clock``; publish time is the
 attachment's wall-clock source timestamp (ns since the Unix epoch).
+
+The writer is chunked (`CHUNK_BYTES`) and `flush` closes the chunk in progress and hands it
+to the OS; the server flushes about once a wall second. A process killed outright (SIGKILL,
+power aside) thus leaves a file whose complete chunks read back in order with a streaming
+reader (`mcap.reader.NonSeekingReader`), only the summary and the last second missing.
+SIGTERM and Ctrl-C finish the file (footer, summary) as a normal end does.
 """
 
 from __future__ import annotations
@@ -12,7 +18,10 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from testbed.app.bridge import messages
+from testbed.app.bridge import interrupts, messages
+
+CHUNK_BYTES = 256 * 1024
+"""Uncompressed size at which a chunk is closed and written, flush or not."""
 
 
 class McapLog:
@@ -24,7 +33,7 @@ class McapLog:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = Writer(self._file)
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES)
         self._writer.start(profile="ros2", library="fourcnet-bridge")
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
@@ -50,7 +59,7 @@ class McapLog:
         self, topic: str, ros_type: str, data: bytes, log_time_ns: int, publish_time_ns: int
     ) -> None:
         """Append one CDR message of ``ros_type`` on ``topic`` (no-op once closed)."""
-        with self._lock:
+        with interrupts.critical(), self._lock:
             if self.closed:
                 return
             cid = self._channel(topic, ros_type)
@@ -65,11 +74,19 @@ class McapLog:
             )
             self.counts[topic] = self.counts.get(topic, 0) + 1
 
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything written so far to the OS."""
+        with interrupts.critical(), self._lock:
+            if not self.closed:
+                self._writer.flush()
+
     def close(self) -> None:
         """Write the summary and close the file (idempotent)."""
-        with self._lock:
+        with interrupts.critical(), self._lock:
             if self.closed:
                 return
             self.closed = True
-            self._writer.finish()
-            self._file.close()
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()

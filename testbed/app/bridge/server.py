@@ -22,7 +22,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from testbed.app.bridge import keys, messages
+from planner.config import JACKAL_MAX_SPEED, JACKAL_MAX_YAW_RATE
+from testbed.app.bridge import interrupts, keys, messages
 from testbed.app.bridge.config import ServeConfig
 from testbed.app.bridge.mcap_log import McapLog
 from testbed.app.bridge.transport import Context, NetConfig, Node, Received
@@ -43,6 +44,17 @@ QOS_SCAN = keys.QoS(depth=5)
 QOS_CLOCK = keys.QoS(reliability="best_effort", depth=1)  # rclcpp ClockQoS
 QOS_TF = keys.QoS(depth=100)  # tf2_ros's dynamic broadcaster
 QOS_DEFAULT = keys.QoS(depth=10)
+# The Jackal's base controller limits (jackal_control's diff-drive velocity limits): a
+# command beyond them is clipped, never passed on to the wheels or the energy check.
+MAX_SPEED = JACKAL_MAX_SPEED
+MAX_YAW_RATE = JACKAL_MAX_YAW_RATE
+
+
+def clip_command(v: float, w: float) -> tuple[float, float, bool]:
+    """Return (v, omega) clipped to the Jackal's limits and whether either was clipped."""
+    cv = min(max(v, -MAX_SPEED), MAX_SPEED)
+    cw = min(max(w, -MAX_YAW_RATE), MAX_YAW_RATE)
+    return cv, cw, (cv != v or cw != w)
 
 
 def build_world(cfg: Any) -> tuple[Any, list[tuple[float, float, float]], float]:
@@ -105,6 +117,11 @@ class RobotLink:
     cmd_latency_ns: list[int] = field(default_factory=list)
     exchanges: int = 0
     points_forwarded: int = 0
+    clipped: int = 0
+    """cmd_vel messages with a velocity beyond the Jackal's limits (applied clipped)."""
+    retired_at: float | None = None
+    """Sim seconds after the start at which the robot stopped for good (None: never)."""
+    retired_reason: str | None = None
 
 
 class BridgeServer:
@@ -173,12 +190,30 @@ class BridgeServer:
         self.overruns = 0
         self.lockstep_timeouts = 0
         self._start_time = self.sim.time
+        self._stop = threading.Event()
 
     # ------------------------------------------------------------------ callbacks (Zenoh)
     def _on_cmd(self, i: int, msg: Any, info: Received) -> None:
         v, w = messages.command(msg)  # raises MessageError on non-finite values: counted
         link = self.links[i]
+        v_cmd, w_cmd = v, w
+        v, w, clipped = clip_command(v, w)
         with self._cond:
+            if clipped:
+                link.clipped += 1
+                if link.clipped <= 3 or link.clipped % 100 == 0:
+                    log.warning(
+                        "%s: cmd_vel (%.6g m/s, %.6g rad/s) beyond the Jackal's limits "
+                        "(%g m/s, %g rad/s), applied as (%g, %g) (%d clipped so far)",
+                        link.name,
+                        v_cmd,
+                        w_cmd,
+                        MAX_SPEED,
+                        MAX_YAW_RATE,
+                        v,
+                        w,
+                        link.clipped,
+                    )
             link.command = (v, w)
             link.command_sim = self._sim_time
             link.commands += 1
@@ -314,6 +349,27 @@ class BridgeServer:
                     )
         return cmds
 
+    def _note_retirements(self) -> None:
+        """Log each robot that stopped for good this tick, with the reason, once."""
+        sim = self.sim
+        for i, link in enumerate(self.links):
+            e = sim.energy[i]
+            if link.retired_at is not None or not e.exhausted:
+                continue
+            link.retired_at = sim.time - self._start_time
+            if np.isfinite(sim.tipped_at[i]):
+                link.retired_reason = "tipped over"
+            else:
+                link.retired_reason = "energy budget spent"
+            log.warning(
+                "%s: retired at t = %.1f s: %s (energy %.2f of %.2f used)",
+                link.name,
+                link.retired_at,
+                link.retired_reason,
+                e.used,
+                e.budget,
+            )
+
     def _record_positions(self) -> None:
         """Feed the forwarding comms model the positions published up to now, in order."""
         t = self.sim.time
@@ -355,8 +411,10 @@ class BridgeServer:
         """Publish the config until every robot has a controller or the wait ends; return
         True when all are present."""
         end = time.perf_counter() + self.serve.wait_for_robots
-        while True:
+        while not self._stop.is_set():
             self.publish_config()
+            if self.recorder is not None:
+                self.recorder.flush()
             with self._cond:
                 if all(link.controllers for link in self.links):
                     break
@@ -370,9 +428,20 @@ class BridgeServer:
         time.sleep(0.2)
         return True
 
+    def stop(self) -> None:
+        """Ask `run` (in another thread) to end after the tick in progress, as at max_time."""
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+
     def run(self) -> dict[str, Any]:
-        """Run the world to TrialConfig.max_time (or until every budget is spent); return the
-        summary. Always closes the session and the MCAP file."""
+        """Run the world to TrialConfig.max_time (or until every budget is spent, or `stop`);
+        return the summary. Always closes the session and the MCAP file: on SIGTERM and Ctrl-C
+        too (the exception propagates once the file is finished)."""
+        with interrupts.deferrable():
+            return self._run()
+
+    def _run(self) -> dict[str, Any]:
         try:
             if self.serve.wait_for_robots > 0:
                 self.wait_for_robots()
@@ -381,7 +450,7 @@ class BridgeServer:
             wall0 = time.perf_counter()
             next_config = wall0 + self.serve.config_period
             self.publish_tick()
-            while self.tick < max_ticks and self.sim.active().any():
+            while self.tick < max_ticks and self.sim.active().any() and not self._stop.is_set():
                 if self.serve.lockstep:
                     tick = self.tick
                     self._wait_for(
@@ -397,10 +466,13 @@ class BridgeServer:
                 self.sim.tick(cmds)
                 self.tick += 1
                 self._sim_time = self.sim.time
+                self._note_retirements()
                 self.publish_tick()
                 now = time.perf_counter()
                 if now >= next_config:
                     self.publish_config()
+                    if self.recorder is not None:
+                        self.recorder.flush()  # a killed process keeps all but the last second
                     next_config = now + self.serve.config_period
             self.wall_time = time.perf_counter() - wall0
             # Let the stacks take the last tick in (and answer it) before the session goes.
@@ -416,11 +488,15 @@ class BridgeServer:
             self.close()
 
     def close(self) -> None:
-        """Stop the simulation threads, the Zenoh session and the recorder (idempotent)."""
-        self.sim.close()
-        self.ctx.close()
-        if self.recorder is not None:
-            self.recorder.close()
+        """Stop the simulation threads, the Zenoh session and the recorder (idempotent; SIGTERM
+        and Ctrl-C wait for it to finish)."""
+        with interrupts.critical():
+            try:
+                self.sim.close()
+                self.ctx.close()
+            finally:
+                if self.recorder is not None:
+                    self.recorder.close()
 
     def summary(self) -> dict[str, Any]:
         """Return the run's figures: coverage, energy, traffic, rejections, lag, latency."""
@@ -442,6 +518,13 @@ class BridgeServer:
                         else None
                     ),
                     "commands": link.commands,
+                    "clipped": link.clipped,
+                    # Why and when (sim s after the start) the robot stopped for good.
+                    "retired": (
+                        {"at": link.retired_at, "reason": link.retired_reason}
+                        if link.retired_at is not None
+                        else None
+                    ),
                     "watchdog_stops": link.watchdog_stops,
                     "watchdog_gaps": link.stop_gaps,
                     "controller_connects": link.connects,
@@ -455,6 +538,8 @@ class BridgeServer:
                     "cmd_latency_ms": percentiles(link.cmd_latency_ns, 1e-6),
                 }
             )
+        max_time = float(self.cfg.max_time)
+        ticks_planned = int(round(max_time / self.dt))
         published = {}
         for p in [self.pub_clock, *(q for d in self.pubs for q in d.values())]:
             published[p.topic] = {"messages": p.sequence, "bytes": p.bytes_sent}
@@ -463,6 +548,16 @@ class BridgeServer:
             "seed": self.cfg.seed,
             "mode": "lockstep" if self.serve.lockstep else f"{self.serve.rate:g}x",
             "ticks": self.tick,
+            "max_time": max_time,
+            # "max_time"; "all robots retired" when every robot stopped for good first;
+            # "stopped" when asked to (`stop`).
+            "ended": (
+                "max_time"
+                if self.tick >= ticks_planned
+                else "stopped"
+                if self._stop.is_set()
+                else "all robots retired"
+            ),
             "sim_time": sim.time - self._start_time,
             "wall_time": self.wall_time,
             "real_time_factor": (sim.time - self._start_time) / max(self.wall_time, 1e-9),
@@ -472,5 +567,8 @@ class BridgeServer:
             "budget_per_robot": self.budget,
             "robots": robots,
             "rejected": {k: dict(v) for k, v in self.ctx.rejected.counts.items()},
+            "clipped": {
+                f"/{link.name}/cmd_vel": link.clipped for link in self.links if link.clipped
+            },
             "published": published,
         }
