@@ -181,8 +181,7 @@ class _Placer:
         self.within: np.ndarray | None = None  # where reference points may lie (None: inner)
         self.placed: list[Obstacle] = []
         self.groups: list[int] = []  # group id of each placed obstacle
-        self.box_lo = np.zeros((0, 2))
-        self.box_hi = np.zeros((0, 2))
+        self._boxes = np.zeros((64, 4))  # lo x, lo y, hi x, hi y per placed obstacle (grown)
         self.covered = 0
         self.mean_area = 0.0  # cells per placed obstacle
         self.n_groups = 0
@@ -203,13 +202,21 @@ class _Placer:
     def _refresh(self) -> None:
         """Recompute the cells reference points are drawn from (after each placement)."""
         inner = self.inner if self.within is None else self.within
-        self.free = np.flatnonzero(inner & (self.near_group == 0))
+        self.free = _CellSet(inner & (self.near_group == 0))
         # Joins start from cells near exactly one group, outside it.
-        self.ring = (
-            np.flatnonzero(inner & (self.near_group > 0) & ~self.occupied)
+        self.ring = _CellSet(
+            inner & (self.near_group > 0) & ~self.occupied
             if self.cfg.join > 0
-            else np.zeros(0, dtype=np.int64)
+            else np.zeros(self.occupied.shape, dtype=bool)
         )
+
+    def _refresh_near(self, sl: tuple[slice, slice]) -> None:
+        """Update the draw cells within ``sl``, the only ones a placement changed."""
+        inner = (self.inner if self.within is None else self.within)[sl]
+        ng = self.near_group[sl]
+        self.free.update(sl, inner & (ng == 0))
+        if self.cfg.join > 0:
+            self.ring.update(sl, inner & (ng > 0) & ~self.occupied[sl])
 
     @property
     def exhausted(self) -> bool:
@@ -258,8 +265,9 @@ class _Placer:
         gap = self.cfg.min_gap
         pts = np.vstack(cand.pieces)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
+        boxes = self._boxes[: len(self.placed)]
         close = np.flatnonzero(
-            np.all(self.box_hi >= lo - gap, axis=1) & np.all(self.box_lo <= hi + gap, axis=1)
+            np.all(boxes[:, 2:] >= lo - gap, axis=1) & np.all(boxes[:, :2] <= hi + gap, axis=1)
         )
         others = [self.placed[i] for i in close if self.groups[i] != cand.group]
         if not _gap_ok(cand.pieces, others, gap):
@@ -299,8 +307,10 @@ class _Placer:
             )
         )
         self.groups.append(group)
-        self.box_lo = np.vstack([self.box_lo, lo])
-        self.box_hi = np.vstack([self.box_hi, hi])
+        k = len(self.placed) - 1
+        if k == len(self._boxes):
+            self._boxes = np.concatenate([self._boxes, np.zeros_like(self._boxes)])
+        self._boxes[k] = (*lo, *hi)
         win = cand.win
         wr, wc = slice(cand.r0, cand.r0 + win.shape[0]), slice(cand.c0, cand.c0 + win.shape[1])
         self.occupied[wr, wc] |= win
@@ -311,7 +321,7 @@ class _Placer:
         ng = self.near_group[sl]
         ng[grown & (ng == 0)] = group
         ng[grown & (ng > 0) & (ng != group)] = SEVERAL
-        self._refresh()
+        self._refresh_near(sl)
 
     def _blocked_with(self, cand: _Candidate) -> tuple[np.ndarray, int, int]:
         """Return the blocked raster with ``cand`` grown by half the gap, its largest passable
@@ -333,6 +343,35 @@ class _Placer:
         self.blocked = blocked
         self.passable = largest
         return True
+
+
+class _CellSet:
+    """The True cells of a bool raster as flat indices in row-major order, as
+    ``np.flatnonzero`` lists them, kept as the raster and its per-row counts: indexing costs
+    one pass over the rows and one row, and an update only the rows it touches, so placing
+    thousands of obstacles on a 400 m world stays linear in their number."""
+
+    def __init__(self, mask: np.ndarray) -> None:
+        self.mask = np.array(mask, dtype=bool)
+        self.counts = self.mask.sum(axis=1, dtype=np.int64)
+        self.size = int(self.counts.sum())
+
+    def __getitem__(self, k: int) -> int:
+        """Return the flat index of the ``k``-th True cell (``np.flatnonzero(mask)[k]``)."""
+        if not 0 <= k < self.size:
+            raise IndexError(k)
+        cum = np.cumsum(self.counts)
+        r = int(np.searchsorted(cum, k, side="right"))
+        before = int(cum[r] - self.counts[r])
+        return r * self.mask.shape[1] + int(np.flatnonzero(self.mask[r])[k - before])
+
+    def update(self, sl: tuple[slice, slice], window: np.ndarray) -> None:
+        """Set the raster to ``window`` within ``sl``."""
+        self.mask[sl] = window
+        rs = sl[0]
+        self.size -= int(self.counts[rs].sum())
+        self.counts[rs] = self.mask[rs].sum(axis=1, dtype=np.int64)
+        self.size += int(self.counts[rs].sum())
 
 
 def _disc(radius_cells: float) -> np.ndarray:
