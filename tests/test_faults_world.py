@@ -75,3 +75,97 @@ def test_no_room_for_one_robot_says_what_to_change() -> None:
                    resolution=0.1)
     with pytest.raises(ConfigError, match=r"robots = 5000 but only 784 cells .* robots <= 784"):
         start_poses(grid, 5000, "opposite", np.random.default_rng(0))
+
+
+def test_huge_world_is_refused_before_it_is_built(tmp_path: Path) -> None:
+    proc = _cli("--out", str(tmp_path / "out"), "--terrain.size", "200", "200",
+                "--terrain.max-memory", "1.0", timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    msg = lines[0]
+    assert "200 x 200 m world at 0.1 m (4,000,000 cells" in msg and "GB" in msg, msg
+    assert "TerrainConfig.max_memory" in msg and "coarser TerrainConfig.resolution (0.5 m" in msg
+
+
+def test_huge_world_file_is_refused_naming_a_crop(tmp_path: Path) -> None:
+    import numpy as np
+
+    path = tmp_path / "w.npz"
+    mask = np.zeros((300, 300), dtype=bool)
+    mask[::2, ::2] = True  # 22,500 one-cell obstacles
+    np.savez(path, heights=np.zeros((300, 300), np.float32), obstacles=mask,
+             resolution=np.float64(0.1))
+    proc = _cli("--out", str(tmp_path / "out"), "--terrain.file", str(path),
+                "--terrain.max-memory", "0.05", timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "resample the file to coarser cells or crop it" in proc.stderr
+
+
+def test_guard_uses_the_available_memory(monkeypatch: pytest.MonkeyPatch) -> None:
+    from testbed.world import resources
+    from testbed.world.terrain import TerrainConfig
+
+    monkeypatch.setattr(resources, "available_memory", lambda: 2e8)
+    assert TerrainConfig().check_resources(3).memory < 2e8  # the paper's world fits
+    with pytest.raises(resources.ResourceError, match="0.2 GB of available memory"):
+        TerrainConfig(size=(100.0, 100.0)).check_resources(3)
+
+
+def test_slow_builds_print_their_stages(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    from testbed.world import resources
+    from testbed.world.terrain import TerrainConfig, generate_terrain
+
+    monkeypatch.setattr(resources, "PROGRESS_SECONDS", -1.0)
+    generate_terrain(TerrainConfig(size=(8.0, 8.0)), 0)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("fourcnet: world: building the terrain (whole world: 6,400 cells")
+    assert any("obstacles placed in" in x for x in lines) and len(lines) == 4, lines
+    monkeypatch.setattr(resources, "PROGRESS_SECONDS", 5.0)
+    generate_terrain(TerrainConfig(size=(8.0, 8.0)), 1)
+    assert capsys.readouterr().err == ""
+
+
+def test_draw_cells_match_a_full_listing() -> None:
+    import numpy as np
+
+    from testbed.world.placement import _CellSet
+
+    rng = np.random.default_rng(0)
+    mask = rng.uniform(size=(37, 53)) < 0.6
+    cells = _CellSet(mask)
+    for _ in range(50):
+        r, c = rng.integers(0, 30), rng.integers(0, 45)
+        sl = (slice(r, r + int(rng.integers(1, 8))), slice(c, c + int(rng.integers(1, 9))))
+        mask[sl] = rng.uniform(size=mask[sl].shape) < 0.3
+        cells.update(sl, mask[sl])
+        listing = np.flatnonzero(mask)
+        assert cells.size == listing.size
+        for k in rng.integers(0, listing.size, 10):
+            assert cells[int(k)] == listing[k]
+
+
+def test_file_world_obstacles_are_unchanged(tmp_path: Path) -> None:
+    import numpy as np
+    from scipy import ndimage
+
+    from testbed.app.worlds import trial_config
+    from testbed.world.obstacles import rasterize
+    from testbed.world.terrain import generate_terrain
+    from testbed.world.terrain_file import obstacles_from_mask
+
+    rng = np.random.default_rng(1)
+    mask = ndimage.gaussian_filter(rng.standard_normal((120, 90)), 3) > 0.15
+    heights = rng.uniform(0, 0.3, mask.shape).astype(np.float32)
+    path = tmp_path / "w.npz"
+    np.savez(path, heights=heights, obstacles=mask, resolution=np.float64(0.1))
+    cfg = trial_config({"terrain": {"file": str(path)}})
+    terrain = generate_terrain(cfg.terrain, 0)
+    before = obstacles_from_mask(mask, terrain.grid.heights, 0.1, cfg.terrain.obstacles.height)
+    assert len(before) == len(terrain.obstacles)
+    for a, b in zip(before, terrain.obstacles, strict=True):
+        assert (a.z_bottom, a.z_top) == (b.z_bottom, b.z_top)
+        assert all(np.array_equal(p, q) for p, q in zip(a.pieces, b.pieces, strict=True))
+    assert np.array_equal(rasterize(terrain.obstacles, mask.shape, 0.1), mask)
+    assert np.array_equal(terrain.grid.obstacles, mask)

@@ -182,6 +182,7 @@ class Trial:
         self.viewer = viewer
         ss = np.random.SeedSequence([cfg.seed, 0x7121A1])
         start_rng = np.random.default_rng(ss.spawn(1)[0])
+        cfg.terrain.check_resources(cfg.robots)  # refuses a world this machine cannot hold
         self.terrain = cached_terrain(cfg.terrain, cfg.seed)
         self.starts = start_poses(self.terrain.grid, cfg.robots, cfg.layout, start_rng)
         self.budget = budget_for(cfg)

@@ -25,6 +25,7 @@ from testbed.world.lidar import (
     LidarConfig,
     ScanFrame,
 )
+from testbed.world.resources import Stages, estimate_world
 from testbed.world.terrain import Terrain
 
 _WARNING_NAMES = [mujoco.mjtWarning(i).name for i in range(mujoco.mjtWarning.mjNWARNING)]
@@ -202,13 +203,22 @@ class World:
             timestep=cfg.timestep, memory_mb=ARENA_MB_BASE + ARENA_MB_PER_ROBOT * len(starts)
         )
         root = self.arena.mjcf_model
+        g = terrain.grid
+        pieces = sum(len(ob.pieces) for ob in terrain.obstacles)
+        stages = Stages(
+            estimate_world(g.size, g.resolution, 0.0, len(starts), from_file=True, pieces=pieces),
+            "physics model",
+        )
         tiles = _add_terrain(root, terrain, cfg.tile_cells)
+        stages.done(f"{len(tiles)} heightfield tiles")
         solid = _add_obstacles(root, terrain) + (_add_walls(root, terrain) if cfg.walls else [])
+        stages.done(f"{pieces} obstacle meshes")
         ring = cfg.lidar.beams if cfg.rangefinder_ring else 0
         self.robots = [Jackal(f"robot{i}", cfg.drive, ring) for i in range(len(starts))]
         for r in self.robots:
             self.arena.add_free_entity(r)
         self.physics = mjcf.Physics.from_mjcf_model(root)
+        stages.done("compiled")
         self.model: mujoco.MjModel = self.physics.model.ptr
         self.data: mujoco.MjData = self.physics.data.ptr
         self._set_heights(tiles)

@@ -16,10 +16,12 @@ from testbed.core.config import ConfigError, check_range
 from testbed.core.maps import Z_MAX, GridMap
 from testbed.world.obstacles import Obstacle, ObstacleConfig, rasterize
 from testbed.world.placement import place_obstacles
+from testbed.world.resources import PROGRESS_SECONDS, Stages, WorldEstimate, check_world
 from testbed.world.terrain_file import (
     SIZE_RANGE,
     check_file_matches,
     load_terrain_file,
+    mask_rectangles,
     obstacles_from_mask,
 )
 
@@ -57,6 +59,11 @@ class TerrainConfig:
     obstacles: ObstacleConfig = ObstacleConfig()
     """Obstacle shapes and density (with `file`: only height is used; the resolved config
     records the file's obstacle share as fraction)."""
+    max_memory: float | None = None
+    """Gigabytes (1e9 bytes) the world may take, estimated from size, resolution, obstacle
+    share and team size before it is built (`testbed.world.resources`); a larger one is
+    refused naming the estimate and a coarser resolution that fits. None = the memory this
+    machine has available when the trial starts."""
     file: str | None = None
     """Heightmap and obstacle mask to load instead of generating (`--terrain-file PATH`): an
     .npz with heights (float m, [rows, cols], row 0 = south), obstacles (bool, same shape)
@@ -76,6 +83,8 @@ class TerrainConfig:
         check_range(n, "hills", self.hills, 0.0, 1.0)
         check_range(n, "hill_radius", self.hill_radius, 0.5, 50.0)
         check_range(n, "ridges", self.ridges, 0.0, 1.0)
+        if self.max_memory is not None:
+            check_range(n, "max_memory", self.max_memory, 0.01, 1e5)
         if self.file is None and self.obstacles.fraction > GENERATED_FRACTION_MAX:
             raise ConfigError(
                 f"ObstacleConfig.fraction = {self.obstacles.fraction} is out of range for a "
@@ -96,6 +105,19 @@ class TerrainConfig:
     def shape(self) -> tuple[int, int]:
         """Return the grid shape ``(rows, cols)``."""
         return round(self.size[1] / self.resolution), round(self.size[0] / self.resolution)
+
+    def check_resources(self, robots: int = 1, pieces: int | None = None) -> WorldEstimate:
+        """Return the world's build estimate for a team of ``robots``; raise ResourceError
+        when it exceeds `max_memory` (or the machine's available memory)."""
+        return check_world(
+            (float(self.size[0]), float(self.size[1])),
+            self.resolution,
+            self.obstacles.fraction,
+            robots,
+            from_file=self.file is not None,
+            pieces=pieces,
+            max_memory=self.max_memory,
+        )
 
 
 def diamond_square(n: int, roughness: float, rng: np.random.Generator) -> np.ndarray:
@@ -227,12 +249,16 @@ def generate_terrain(cfg: TerrainConfig, seed: int) -> Terrain:
         raise ConfigError(f"seed must be >= 0, got {seed}")
     if cfg.file is not None:
         return _terrain_from_file(cfg, seed)
+    stages = Stages(cfg.check_resources(), "terrain")
     ss = np.random.SeedSequence([seed, 0x7E44A1])
     h_rng, o_rng = (np.random.default_rng(s) for s in ss.spawn(2))
     heights = generate_heights(cfg, h_rng)
+    stages.done("heights")
     extent = (float(cfg.size[0]), float(cfg.size[1]))
     obstacles = place_obstacles(cfg.obstacles, extent, o_rng, heights, cfg.resolution)
+    stages.done(f"{len(obstacles)} obstacles placed")
     mask = rasterize(obstacles, heights.shape, cfg.resolution)
+    stages.done("obstacle mask")
     grid = GridMap(heights=heights, obstacles=mask, resolution=cfg.resolution, z_max=cfg.z_max)
     return Terrain(grid=grid, obstacles=tuple(obstacles), seed=seed)
 
@@ -279,8 +305,20 @@ def _terrain_from_file(cfg: TerrainConfig, seed: int) -> Terrain:
     assert cfg.file is not None
     tf = load_terrain_file(cfg.file, cfg.resolution, cfg.z_max)
     check_file_matches(tf, cfg.size, cfg.resolution, cfg.obstacles.fraction)
-    obstacles = obstacles_from_mask(tf.obstacles, tf.heights, tf.resolution, cfg.obstacles.height)
-    mask = rasterize(obstacles, tf.heights.shape, tf.resolution)
+    stages = Stages(cfg.check_resources(), "terrain")
+    rects = mask_rectangles(tf.obstacles)
+    # With the pieces counted, a mask of scattered cells (one prism each) is refused here.
+    stages.on = stages.on or cfg.check_resources(pieces=len(rects)).seconds > PROGRESS_SECONDS
+    stages.done(f"{len(rects)} mask rectangles")
+    obstacles = obstacles_from_mask(
+        tf.obstacles, tf.heights, tf.resolution, cfg.obstacles.height, rects
+    )
+    # The rectangles' edges lie on cell edges, half a cell from every centre, so their
+    # rasterisation is the union of their cell ranges.
+    mask = np.zeros(tf.obstacles.shape, dtype=bool)
+    for r0, r1, c0, c1 in rects:
+        mask[r0:r1, c0:c1] = True
+    stages.done(f"{len(obstacles)} obstacles")
     if not np.array_equal(mask, tf.obstacles):
         raise RuntimeError(f"{cfg.file}: mask pieces rasterise to a different mask (a bug)")
     grid = GridMap(heights=tf.heights, obstacles=mask, resolution=tf.resolution, z_max=cfg.z_max)

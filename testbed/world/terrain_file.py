@@ -203,16 +203,21 @@ def mask_rectangles(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 
 def obstacles_from_mask(
-    mask: np.ndarray, heights: np.ndarray, resolution: float, height: float
+    mask: np.ndarray,
+    heights: np.ndarray,
+    resolution: float,
+    height: float,
+    rectangles: list[tuple[int, int, int, int]] | None = None,
 ) -> list[Obstacle]:
-    """Return one Obstacle per 4-connected mask component, its pieces the cell rectangles.
+    """Return one Obstacle per 4-connected mask component, its pieces the cell rectangles
+    (`mask_rectangles` of mask, or ``rectangles`` when the caller has them).
 
     Each prism reaches 0.05 m below the lowest terrain vertex around the component and
     ``height`` m above the highest, as generated obstacles do.
     """
     labels, _ = ndimage.label(mask)
     rects: dict[int, list[np.ndarray]] = {}
-    for r0, r1, c0, c1 in mask_rectangles(mask):
+    for r0, r1, c0, c1 in mask_rectangles(mask) if rectangles is None else rectangles:
         x0, x1, y0, y1 = c0 * resolution, c1 * resolution, r0 * resolution, r1 * resolution
         poly = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
         rects.setdefault(int(labels[r0, c0]), []).append(poly)
