@@ -21,7 +21,7 @@ from testbed.core.config import UserError
 from testbed.core.resources import WEIGHTS_ENV as WEIGHTS_ENV
 from testbed.core.resources import shipped_weights_dir
 from testbed.core.resources import weights_dir as weights_dir
-from testbed.core.runio import give_default_mode, write_json_atomic
+from testbed.core.runio import give_default_mode, write_json_atomic, writing
 from testbed.core.runio import sha256_file as sha256
 
 WEIGHTS_DIR = shipped_weights_dir()
@@ -38,20 +38,22 @@ def save_weights(
 ) -> Path:
     """Write ``path`` (.safetensors) and its .json sidecar atomically; return the sidecar path."""
     path = Path(path).with_suffix(".safetensors")
-    path.parent.mkdir(parents=True, exist_ok=True)
+    with writing(path.parent):
+        path.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
     for k, v in state.items():
         if v.is_floating_point() and not torch.isfinite(v).all():
             raise WeightsError(f"refusing to save {path}: tensor {k} holds NaN/inf")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".safetensors.tmp")
-    os.close(fd)
-    try:
-        save_file(state, tmp)
-        give_default_mode(Path(tmp))  # mkstemp's 0600 would hide the weights from the group
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with writing(path):  # a full or read-only disk: one line naming the file
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".safetensors.tmp")
+        os.close(fd)
+        try:
+            save_file(state, tmp)
+            give_default_mode(Path(tmp))  # mkstemp's 0600 would hide the weights from the group
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
     side = path.with_suffix(".json")
     write_json_atomic(side, {"config": config, **meta, "sha256": sha256(path), "file": path.name})
     return side

@@ -235,7 +235,7 @@ def test_view_mistakes_exit_2_and_a_failing_viewer_is_not_success(tmp_path, caps
     assert main(["view", str(tmp_path)]) == 2  # a folder without a recording
     assert "recording.rrd" in _err_line(capsys)
     rrd = tmp_path / "recording.rrd"
-    rrd.write_bytes(b"")
+    rrd.write_bytes(viewer.RRD_MAGIC + bytes(8) + viewer.RRD_FOOTER + bytes(4))  # whole, empty
     for var in viewer.DISPLAY_VARS:
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setattr(viewer.sys, "platform", "linux")

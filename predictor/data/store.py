@@ -187,12 +187,17 @@ class ShardWriter:
         out_dir = Path(out_dir)
         tmp = out_dir / f".{name}.tmp-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
         files = {}
-        for f in self.fields:
-            fname = f"{f.name}.npy"
-            np.save(tmp / fname, self.arrays[f.name], allow_pickle=False)
-            files[fname] = sha256_file(tmp / fname)
+        try:
+            with runio.writing(tmp):  # a full or read-only disk: one line, no partial shard
+                tmp.mkdir(parents=True)
+                for f in self.fields:
+                    fname = f"{f.name}.npy"
+                    np.save(tmp / fname, self.arrays[f.name], allow_pickle=False)
+                    files[fname] = sha256_file(tmp / fname)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         record = {**meta, "name": name, "count": self.count, "files": files}
         record["sha256"] = combined_sha256(files)
         write_json_atomic(tmp / SHARD_RECORD, record)

@@ -4,17 +4,22 @@
 imports only CMD's module and calls its ``main(argv, prog)``, whose flags come from a frozen
 arguments dataclass through `testbed.core.cli.parse` (tyro). Errors are one line on stderr:
 a user error (ConfigError, UserError) exits with 2, a run that could not finish (RunFailed)
-with 1, Ctrl-C with 130; a misspelt command or flag exits with 2 naming the closest one.
+with 1, Ctrl-C with 130 and SIGTERM (handled like Ctrl-C, `testbed.core.signals`) with 143;
+a full, read-only or forbidden output path is one line too (`testbed.core.runio.write_error`);
+a misspelt command or flag exits with 2 naming the closest one.
 """
 
 from __future__ import annotations
 
 import difflib
 import importlib
+import signal
 import sys
 from dataclasses import dataclass
 
 from testbed.core.config import ConfigError, RunFailed, UserError
+from testbed.core.runio import write_error
+from testbed.core.signals import exit_code, handle_sigterm
 
 
 @dataclass(frozen=True)
@@ -99,6 +104,7 @@ def _dispatch(argv: list[str]) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    previous = handle_sigterm()  # SIGTERM runs the same cleanup as Ctrl-C
     try:
         return _dispatch(argv)
     except ConfigError as exc:
@@ -110,12 +116,21 @@ def main(argv: list[str] | None = None) -> int:
     except RunFailed as exc:  # a valid run that could not finish (physics divergence, NaN loss)
         _say("run failed", exc)
         return 1
-    except PermissionError as exc:  # an output path no error above anticipated
-        _say("error", f"{exc.filename}: {exc.strerror}; pick a writable path")
-        return 2
-    except KeyboardInterrupt:
-        _say("interrupted", "stopped by the user; complete runs and datasets are kept")
-        return 130
+    except OSError as exc:  # a full or unwritable output no error above anticipated
+        err = write_error(exc)
+        if err is None:
+            raise
+        full = isinstance(err, RunFailed)
+        _say("run failed" if full else "error", err)
+        return 1 if full else 2
+    except KeyboardInterrupt as exc:
+        code = exit_code(exc)
+        who = "by SIGTERM" if code == 143 else "by the user"
+        _say("interrupted", f"stopped {who}; complete runs and datasets are kept")
+        return code
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _say(kind: str, exc: BaseException | str) -> None:

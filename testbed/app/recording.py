@@ -22,6 +22,7 @@ Timelines: ``tick`` (control ticks, sequence) and ``sim_time`` (simulated second
 
 from __future__ import annotations
 
+import os
 import threading
 import warnings
 from datetime import timedelta
@@ -34,6 +35,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from testbed.core.maps import OBSTACLE_HEIGHT, GridMap
+from testbed.core.runio import OutputFull
 
 DEFAULT_VIEWER_PORT = 9876  # gRPC port of a viewer spawned by the recorder
 JACKAL_HALF_SIZE = (0.254, 0.215, 0.125)  # m, half of the Jackal's 508 x 430 x 250 mm body
@@ -59,6 +61,18 @@ PNG_KINDS = ("predicted", "confidence")  # maps stored PNG-compressed (lossless)
 # a 1 s flush so it lags the simulation by about a second at most.
 FILE_BATCHER = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=10), flush_num_bytes=4 << 20)
 LIVE_BATCHER = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_bytes=4 << 20)
+
+
+FLUSH_TIMEOUT_S = 60.0
+"""Seconds `TrialRecorder.close` waits for rerun to write out what was logged."""
+
+
+def _device_full(folder: Path) -> bool:
+    """Return True when the file system of ``folder`` has no free block left."""
+    try:
+        return os.statvfs(folder).f_bavail == 0
+    except OSError:
+        return False
 
 
 def robot_color(index: int) -> tuple[int, int, int]:
@@ -317,8 +331,16 @@ class TrialRecorder:
                 self._flush_pending(name, force=True)
             self._closed = True
         try:
-            self._rec.flush()
+            # Bounded: a sink that failed (a full disk) must not block the trial forever.
+            self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         except RuntimeError as err:  # rerun raises when a gRPC sink never connected
+            full = self.path is not None and _device_full(self.path.parent)
+            if full:  # the file sink failed on a full disk: the recording is cut short
+                self._rec.disconnect()
+                raise OutputFull(
+                    f"{self.path}: no space left on the device (ENOSPC); free some space or "
+                    "pick another output folder (--out), then rerun"
+                ) from None
             where = f"; {self.path} is still written" if self.path is not None else ""
             warnings.warn(
                 f"rerun viewer link of {self.recording_id!r} failed: {err}{where}",

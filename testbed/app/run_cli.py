@@ -68,14 +68,19 @@ def parse_trial_args(
 def main(argv: list[str], prog: str = "fourcnet run") -> int:
     """Run ``fourcnet run``; return the exit code."""
     from testbed.app.trial import Trial
-    from testbed.core.runio import check_run_folder, ensure_dir
+    from testbed.core.runio import check_run_folder, ensure_dir, missing_dirs, remove_empty
 
     args, cfg = parse_trial_args(RunArgs, argv, prog, RunArgs.__doc__)
     # Refuse before building the world: a complete run is kept unless --overwrite, and a run
     # another process is writing is left to it.
+    made = missing_dirs(args.out)
     ensure_dir(args.out, "--out")
-    check_run_folder(args.out / cfg.study / cfg.trial_id, overwrite=args.overwrite)
-    trial = Trial(cfg, out_root=args.out, viewer=args.viewer)
+    try:
+        check_run_folder(args.out / cfg.study / cfg.trial_id, overwrite=args.overwrite)
+        trial = Trial(cfg, out_root=args.out, viewer=args.viewer)
+    except BaseException:
+        remove_empty(made)  # a world that cannot be built leaves no empty --out behind
+        raise
     print(
         f"trial {cfg.trial_id}: {cfg.robots} robots, {cfg.terrain.size[0]:g} x "
         f"{cfg.terrain.size[1]:g} m, predictor {cfg.predictor}, budget {cfg.budget} "

@@ -7,6 +7,7 @@ and its budget; the loop below only hands each robot its own data. Logging obser
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from planner.territory import team_territories
 from predictor import metrics, registry
 from testbed.core.config import ConfigError, check_choice, check_range, to_dict
 from testbed.core.plugins import Context
-from testbed.core.runio import SUMMARY, MetricsLog, StagedRun, write_json_atomic
+from testbed.core.runio import SUMMARY, MetricsLog, StagedRun, sha256_file, write_json_atomic
 from testbed.world.presets import world_names
 from testbed.world.sim import SimConfig, TeamSim
 from testbed.world.starts import LAYOUTS, start_poses
@@ -100,13 +101,34 @@ class TrialConfig:
     @property
     def trial_id(self) -> str:
         """Return the run folder name: method, world and size, team, layout, budget and seed,
-        then ``__p-<planner>`` for a planner other than the default."""
+        then ``__p-<planner>`` for a planner other than the default, and ``__f-<stem>-<hash>``
+        (the file's stem and the first 8 hex digits of its sha256) for a world from a terrain
+        file, so two files never share a folder."""
         size = "x".join(f"{v:g}" for v in self.terrain.size)
         planner = "" if self.planner == DEFAULT else f"__p-{self.planner}"
+        terrain = "" if self.terrain.file is None else f"__f-{_file_tag(self.terrain.file)}"
         return (
             f"{self.predictor}__{self.world}-{size}__r{self.robots}__{self.layout}__"
-            f"{self.budget}__s{self.seed}{planner}"
+            f"{self.budget}__s{self.seed}{planner}{terrain}"
         )
+
+
+_FILE_TAGS: dict[tuple[str, int, int], str] = {}
+
+
+def _file_tag(file: str) -> str:
+    """Return ``<stem>-<sha256[:8]>`` of a terrain file (cached by path, size and mtime); the
+    stem is reduced to letters, digits, ``.``, ``_`` and ``-``."""
+    path = Path(file).expanduser()
+    stem = re.sub(r"[^A-Za-z0-9._-]+", "_", path.stem)[:40] or "file"
+    try:
+        st = path.stat()
+    except OSError:
+        return f"{stem}-missing"  # loading the world names the missing file
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _FILE_TAGS:
+        _FILE_TAGS[key] = sha256_file(path)[:8]
+    return f"{stem}-{_FILE_TAGS[key]}"
 
 
 def planning_config(cfg: TrialConfig) -> PlannerConfig:

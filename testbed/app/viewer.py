@@ -51,6 +51,47 @@ def find_recording(target: Path) -> Path:
     )
 
 
+RRD_MAGIC = b"RRF2"  # an .rrd file begins with it
+RRD_FOOTER = b"RRF2FOOT"  # and a finished one ends with this frame (12 bytes) after its manifest
+
+
+class RecordingDamaged(UserError):
+    """The recording given to ``fourcnet view`` is empty, not an .rrd, or cut short."""
+
+
+def check_recording(path: Path) -> None:
+    """Raise RecordingDamaged naming ``path`` when it is empty, not a rerun file (no ``RRF2``
+    header) or truncated (no ``RRF2FOOT`` footer: the writer was killed or its disk filled)."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            head = f.read(len(RRD_MAGIC))
+            f.seek(max(0, size - 64))
+            tail = f.read()
+    except OSError as err:
+        raise RecordingDamaged(f"{path}: cannot read the recording ({err.strerror})") from None
+    if size == 0:
+        raise RecordingDamaged(f"{path}: the recording is empty (0 bytes); rerun the trial with "
+                               "recording on")
+    if head != RRD_MAGIC:
+        raise RecordingDamaged(f"{path}: not a rerun recording (no RRF2 header)")
+    if RRD_FOOTER not in tail:
+        raise RecordingDamaged(
+            f"{path}: the recording is truncated ({size} bytes, no end-of-file footer: its "
+            "writer was killed or its disk filled); rerun the trial with recording on"
+        )
+
+
+def partial_run(recording: Path) -> Path | None:
+    """Return the run folder of ``recording`` when it is a trial's run folder without a
+    summary.json (a failed or stopped trial's partial files), else None."""
+    folder = Path(recording).parent
+    if (folder / "config.json").is_file() and not (folder / "summary.json").is_file():
+        return folder
+    return None
+
+
 def web_viewer_url(port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT) -> str:
     """Return the browser URL of a web viewer on loopback ``port`` reading gRPC ``grpc_port``."""
     source = quote(f"rerun+http://{LOOPBACK}:{grpc_port}/proxy", safe="")
@@ -97,15 +138,22 @@ def view(
     target: a run folder holding ``recording.rrd``, or an ``.rrd`` file. web: serve the web
     viewer on 127.0.0.1:``port`` (HTTP) and ``grpc_port`` instead of opening a window; the
     URL is printed and the call blocks until interrupted (Ctrl-C returns 0). Returns 2 with a
-    one-line message when there is no recording or (natively) no display, and 1 when the
+    one-line message when there is no recording, an empty or truncated one (`check_recording`)
+    or (natively) no display; a run folder without summary.json is labelled partial and still
+    shown. Returns 1 when the
     viewer fails, even where it exits 0 after printing ``Error: ...`` (rerun does when it
     cannot open a window).
     """
     try:
         recording = find_recording(target)
-    except RecordingNotFound as err:
+        check_recording(recording)
+    except (RecordingNotFound, RecordingDamaged) as err:
         print(f"fourcnet view: {err}", file=sys.stderr)
         return 2
+    partial = partial_run(recording)
+    if partial is not None:
+        print(f"fourcnet view: {partial} is a partial run (no summary.json: the trial failed or "
+              "was stopped); showing what it recorded", file=sys.stderr)
     for name, p in (("--port", port), ("grpc port", grpc_port)):
         if not 1 <= int(p) <= 65535:
             print(f"fourcnet view: {name} {p} is not a TCP port; use 1-65535", file=sys.stderr)

@@ -35,10 +35,12 @@ import secrets
 import shutil
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
-from testbed.core.config import UserError
+from testbed.core.config import RunFailed, UserError
 
 SUMMARY = "summary.json"  # written last: its presence (valid JSON) marks a complete run
 STAGING_PREFIX = ".tmp-"  # staging folders: .tmp-<trial-id>-<pid>-<hex>; hidden, never complete
@@ -49,6 +51,56 @@ _AT_FDCWD = -100
 class OutputError(UserError):
     """An output folder is complete already, being written by another process, or not
     writable; the message names the folder and what to do instead."""
+
+
+class OutputFull(RunFailed):
+    """A write failed because the device is full or the quota is spent (ENOSPC, EDQUOT); the
+    message names the path. Nothing half-written is left under a final name."""
+
+
+_FULL = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded"}
+_DENIED = {
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+}
+
+
+def write_error(exc: BaseException, path: Path | str | None = None) -> Exception | None:
+    """Return the one-line error of a failed write, or None for any other error: an OSError,
+    or another library's error whose message ends in ``(os error N)``.
+
+    ENOSPC and EDQUOT give `OutputFull` (a run that could not finish, exit 1); EROFS, EACCES
+    and EPERM give `OutputError` (an output path the user has to change, exit 2). The message
+    names the path (the OSError's own file name where it has one, else ``path``).
+    """
+    code = exc.errno if isinstance(exc, OSError) else None
+    if code is None:  # Rust libraries (safetensors, rerun) say "... (os error 28)"
+        found = re.search(r"\(os error (\d+)\)", str(exc))
+        code = int(found.group(1)) if found else None
+    if code not in _FULL.keys() | _DENIED.keys():
+        return None
+    where = getattr(exc, "filename", None)
+    where = where if where is not None else path
+    where = f"{where}: " if where is not None else ""
+    if code in _FULL:
+        return OutputFull(f"{where}{_FULL[code]} ({errno.errorcode[code]}); free some "
+                          "space or pick another output folder (--out), then rerun")
+    return OutputError(f"{where}cannot write: {_DENIED[code]} "
+                       f"({errno.errorcode[code]}); pick a writable output folder (--out)")
+
+
+@contextmanager
+def writing(path: Path | str | None) -> Iterator[None]:
+    """Turn an OSError of a full, read-only or forbidden output inside the block into
+    `write_error`'s one-line error naming ``path``; other errors pass unchanged."""
+    try:
+        yield
+    except Exception as exc:
+        err = write_error(exc, path)
+        if err is None:
+            raise
+        raise err from None
 
 
 def _jsonable(x: Any) -> Any:
@@ -108,18 +160,19 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
     removed and ``path`` is as it was.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        give_default_mode(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with writing(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            give_default_mode(Path(tmp))
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
 
 def write_text_atomic(path: Path, text: str) -> None:
@@ -142,6 +195,9 @@ def ensure_dir(path: Path, what: str) -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
+        if isinstance(write_error(exc), OutputFull):
+            raise OutputFull(f"{what} {path}: cannot create the folder ({exc.strerror}); free "
+                             "some space or pick another output folder") from None
         raise OutputError(
             f"{what} {path}: cannot create the folder ({exc.strerror}); pick a writable path"
         ) from None
@@ -150,23 +206,46 @@ def ensure_dir(path: Path, what: str) -> Path:
     return path
 
 
+def missing_dirs(path: Path) -> list[Path]:
+    """Return the folders `ensure_dir` would create for ``path``, innermost first."""
+    out, p = [], Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out
+
+
+def remove_empty(dirs: list[Path]) -> None:
+    """Remove the folders of `missing_dirs` (innermost first) that are still empty."""
+    for d in dirs:
+        try:
+            d.rmdir()
+        except OSError:
+            return  # not empty (or gone): leave it and its parents
+
+
 class MetricsLog:
     """Append-only JSON-lines log, flushed per line so a crash keeps what was written."""
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "w")  # noqa: SIM115 - closed in close()
+        with writing(self.path):
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._f = open(self.path, "w")  # noqa: SIM115 - closed in close()
 
     def write(self, row: dict[str, Any]) -> None:
-        """Append one row."""
-        self._f.write(json.dumps(_jsonable(row), sort_keys=True) + "\n")
-        self._f.flush()
+        """Append one row (`OutputFull` or `OutputError` naming the file when it fails)."""
+        with writing(self.path):
+            self._f.write(json.dumps(_jsonable(row), sort_keys=True) + "\n")
+            self._f.flush()
 
     def close(self) -> None:
-        """Close the file (idempotent)."""
+        """Close the file (idempotent; a failed flush of a failed run is not raised again)."""
         if not self._f.closed:
-            self._f.close()
+            try:
+                self._f.close()
+            except OSError:
+                pass  # the write that failed already raised
 
 
 def is_complete(run_dir: Path) -> bool:
@@ -246,8 +325,8 @@ class StagedRun:
     ``.tmp-<name>-<pid>-<hex>/`` to write into. `commit` moves the staging folder to ``final``
     (swapping out an old folder atomically, then deleting it). Leaving the block without a
     commit leaves an existing ``final`` as it was and deletes the staging folder; after an
-    ordinary exception (not an interrupt) with no ``final`` yet, the partial files move there
-    for diagnosis, without a summary, so the folder is not complete.
+    ordinary exception (not an interrupt, not a failed write) with no ``final`` yet, the partial
+    files move there for diagnosis, without a summary, so the folder is not complete.
     """
 
     def __init__(self, final: Path, overwrite: bool = False) -> None:
@@ -264,18 +343,20 @@ class StagedRun:
 
     def __enter__(self) -> Path:
         parent = ensure_dir(self.final.parent, "run folder")
-        self._lock = self._acquire()
+        with writing(self.lock_path):
+            self._lock = self._acquire()
         try:
-            self._lock.seek(0)
-            self._lock.truncate()
-            self._lock.write(f"pid {os.getpid()}\n")
-            self._lock.flush()
+            with writing(self.lock_path):
+                fd = self._lock.fileno()
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"pid {os.getpid()}\n".encode(), 0)  # unbuffered: close cannot fail
             self.remove_stale()
             if not self.overwrite:
                 refuse_complete(self.final)
             tag = f"{os.getpid()}-{secrets.token_hex(4)}"
             self.stage = parent / f"{STAGING_PREFIX}{self.final.name}-{tag}"
-            self.stage.mkdir()
+            with writing(self.stage):
+                self.stage.mkdir()
         except BaseException:
             self._release()
             raise
@@ -331,14 +412,20 @@ class StagedRun:
             # Unlink while still holding the lock; a process that opened the old file checks
             # the inode after locking and retries (see _acquire).
             self.lock_path.unlink(missing_ok=True)
-            self._lock.close()  # closing the descriptor releases the flock
+            try:
+                self._lock.close()  # closing the descriptor releases the flock
+            except OSError:
+                pass  # nothing buffered is lost: the pid line was written unbuffered
             self._lock = None
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
             if self.stage is not None:
                 failed = exc_type is not None and issubclass(exc_type, Exception)
-                if failed and not self.final.exists():
+                # A failed write leaves nothing half-written under the final name.
+                io = write_error(exc) is not None if isinstance(exc, OSError) else False
+                io = io or isinstance(exc, OutputFull | OutputError)
+                if failed and not io and not self.final.exists():
                     # A failed run (not an interrupt) keeps its partial files for diagnosis
                     # where that replaces nothing; without a summary it is never complete.
                     (self.stage / SUMMARY).unlink(missing_ok=True)

@@ -368,7 +368,7 @@ def test_report_files_are_replaced_whole_with_the_default_mode(tmp_path, monkeyp
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(runio.os, "fsync", no_space)
-    with pytest.raises(OSError, match="No space"):
+    with pytest.raises(runio.OutputFull, match="table.md: no space left"):
         runio.write_bytes_atomic(path, b"new\n")
     assert path.read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["table.md"]

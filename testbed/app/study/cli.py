@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import os
-import signal
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import tyro
 
@@ -15,6 +14,7 @@ from testbed.app.study.runner import run_study
 from testbed.app.study.spec import load_study, parse_only
 from testbed.core.cli import parse
 from testbed.core.config import ConfigError
+from testbed.core.signals import exit_code, handle_sigterm
 
 
 @dataclass(frozen=True)
@@ -38,30 +38,28 @@ class StudyArgs:
     address."""
     progress: bool = True
     """Show a progress bar."""
+    overwrite: bool = False
+    """Run into a study folder made from another study file of the same [study] name (its
+    results.csv and table.md then cover this file's grid)."""
 
 
 def main(argv: list[str], prog: str = "fourcnet study") -> int:
-    """Run ``fourcnet study``; return the exit code (130 when interrupted)."""
+    """Run ``fourcnet study``; return the exit code (130 on Ctrl-C, 143 on SIGTERM)."""
     args = parse(StudyArgs, argv, prog, StudyArgs.__doc__)
     study = load_study(args.file)
     only = parse_only(args.only)
     if args.workers < 1:
         raise ConfigError(f"--workers {args.workers}: give at least 1")
-    previous = signal.getsignal(signal.SIGTERM)
-
-    def _term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    signal.signal(signal.SIGTERM, _term)  # a kill runs the same cleanup as Ctrl-C
+    handle_sigterm()  # a kill runs the same cleanup as Ctrl-C (also when called directly)
     try:
         run = run_study(study, args.out, only, workers=args.workers, ray=args.ray,
-                        progress=args.progress)
-    except KeyboardInterrupt:
-        print(f"fourcnet study: interrupted; finished trials are kept in "
-              f"{args.out / study.name}; rerun the same command to resume")
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+                        progress=args.progress, overwrite=args.overwrite)
+    except KeyboardInterrupt as exc:
+        code = exit_code(exc)
+        how = "by SIGTERM" if code == 143 else "by Ctrl-C"
+        print(f"fourcnet study: interrupted {how}; finished trials are kept in "
+              f"{args.out / study.name}; rerun the same command to resume", file=sys.stderr)
+        return code
     ok = sum(r["status"] == "ok" for r in run.rows)
     failed = [r for r in run.rows if r["status"] == "failed"]
     print(f"study {study.name}: ran {run.ran} trials ({run.failed} failed), skipped "

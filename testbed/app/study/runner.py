@@ -37,13 +37,31 @@ from testbed.app.study.spec import (
     expand,
     read_summary,
     row_of,
+    study_digest,
 )
 from testbed.core.config import ConfigError
-from testbed.core.runio import write_text_atomic
+from testbed.core.runio import (
+    OutputError,
+    OutputFull,
+    ensure_dir,
+    write_error,
+    write_text_atomic,
+    writing,
+)
 from testbed.core.tasks import THREAD_ENV, ray_tasks
 
 DEFAULT_RETRIES = 2
 """Times a trial is resubmitted after its worker process died (not after it raised)."""
+TEARDOWN_S = 5.0
+"""Seconds stopped workers get to exit before they are killed (SIGKILL)."""
+
+
+def _output_fault(exc: BaseException) -> Exception | None:
+    """Return the one-line error when ``exc`` is a failed write (full disk, read-only or
+    forbidden output), else None: such a study cannot go on, so it is not a failed trial."""
+    if isinstance(exc, OutputFull | OutputError) and not isinstance(exc, ConfigError):
+        return exc
+    return write_error(exc)
 
 
 # -- one trial -------------------------------------------------------------------------------
@@ -89,8 +107,21 @@ def run_one(spec: TrialSpec) -> dict[str, Any]:
         shutil.rmtree(spec.scratch, ignore_errors=True)
         return row_of(spec, summary)
     except Exception as exc:
+        fault = _output_fault(exc)
+        if fault is not None:  # the disk is full or unwritable: stop the study, keep nothing
+            for partial in (spec.scratch, spec.folder):
+                shutil.rmtree(partial, ignore_errors=True)
+            if fault is exc:
+                raise
+            raise fault from None
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        _record_failure(spec, traceback.format_exc(), run_dir)
+        try:
+            _record_failure(spec, traceback.format_exc(), run_dir)
+        except OSError as rec_exc:
+            fault = write_error(rec_exc, spec.folder)
+            if fault is None:
+                raise
+            raise fault from None
         error = f"{type(exc).__name__}: {first}"[:300]
         return row_of(spec, None, error=error, wall=time.perf_counter() - t0)
 
@@ -214,13 +245,23 @@ def _run_local(specs: list[TrialSpec], workers: int, retries: int) -> Iterator[d
                         row = _died_row(spec, "WorkerLost: the worker process died")
                     yield row
         finally:
-            # Never wait for running trials on an interrupt: stop the workers.
-            procs = list((getattr(pool, "_processes", None) or {}).values())
-            for proc in procs:
-                proc.terminate()
-            for proc in procs:
-                proc.join(timeout=10)
-            pool.shutdown(wait=False, cancel_futures=True)
+            _stop_pool(pool)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop the workers of ``pool`` within `TEARDOWN_S` seconds (SIGTERM, then SIGKILL) and
+    shut it down without waiting for running trials: a study never hangs on its workers."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        proc.terminate()
+    deadline = time.monotonic() + TEARDOWN_S
+    for proc in procs:
+        proc.join(timeout=max(0.0, deadline - time.monotonic()))
+    for proc in procs:
+        if proc.is_alive():
+            proc.kill()
+            proc.join(timeout=1.0)
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _ray_trial(spec: TrialSpec) -> dict[str, Any]:
@@ -251,7 +292,8 @@ class _Lock:
         self.path = folder / ".lock"
 
     def __enter__(self) -> _Lock:
-        self._f = open(self.path, "w")  # noqa: SIM115 - closed in __exit__
+        with writing(self.path):
+            self._f = open(self.path, "w")  # noqa: SIM115 - closed in __exit__
         try:
             fcntl.flock(self._f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -262,6 +304,34 @@ class _Lock:
 
     def __exit__(self, *exc: object) -> None:
         self._f.close()
+
+
+STUDY_RECORD = "study.json"
+"""The study folder's record of the study file it was made from: path and content hash."""
+
+
+def _claim(folder: Path, study: Study, overwrite: bool) -> None:
+    """Record ``study``'s file in ``folder``/study.json; raise ConfigError when the folder was
+    made from another study file of the same name (other path and other content) and not
+    ``overwrite``. The same file, even edited, resumes; so does a copy of it elsewhere, and a
+    folder copied in under another study name."""
+    digest = study_digest(study.path)
+    path = str(Path(study.path).resolve())
+    try:
+        old = json.loads((folder / STUDY_RECORD).read_text())
+    except (OSError, ValueError):
+        old = None
+    if isinstance(old, dict) and not overwrite:
+        # A folder copied in under another study name is that study's to take over.
+        same_name = old.get("name", study.name) == study.name
+        if same_name and old.get("file") != path and old.get("sha256") != digest:
+            raise ConfigError(
+                f"{folder} holds study {study.name!r} made from {old.get('file')}, not "
+                f"{study.path}; its results.csv and table.md would be replaced: give another "
+                "--out, rename the [study] name, or use --overwrite"
+            )
+    record = {"name": study.name, "file": path, "sha256": digest}
+    write_text_atomic(folder / STUDY_RECORD, json.dumps(record, indent=2) + "\n")
 
 
 def _progress(total: int, name: str, on: bool):
@@ -280,13 +350,17 @@ def run_study(
     ray: str | None = None,
     progress: bool = False,
     retries: int = DEFAULT_RETRIES,
+    overwrite: bool = False,
 ) -> StudyRun:
     """Return the run of ``study``: its unfinished (sub-)grid trials run, the report written.
 
     Trials whose folder holds a valid summary are skipped. ``workers`` local processes, or
     Ray tasks when ``ray`` is ``"auto"`` or a cluster address. results.csv, table.md and the
     plots cover every trial of the full grid that has run; they are written at the end and
-    also when interrupted (KeyboardInterrupt re-raised after).
+    also when interrupted (KeyboardInterrupt re-raised after). The folder's ``study.json``
+    names the study file it was made from and the hash of its parsed content; another file
+    (other path, other content) of the same name is refused unless ``overwrite``. A full or
+    unwritable disk stops the study with `OutputFull` / `OutputError` (no report written).
     """
     # Imported here: the report needs numpy, scipy and matplotlib, which workers (they
     # import this module) must not load before their thread limits are set.
@@ -295,7 +369,7 @@ def run_study(
     all_specs = expand(study, out)
     chosen = {s.cell_id for s in expand(study, out, only)} if only else None
     folder = Path(all_specs[0].out) if all_specs else Path(out).resolve() / study.name
-    folder.mkdir(parents=True, exist_ok=True)
+    ensure_dir(folder, "--out")
     run = StudyRun(study, folder, all_specs, [])
     with _Lock(folder):
         for tmp in folder.glob(".*.tmp"):
@@ -320,11 +394,13 @@ def run_study(
                 f"{study.path} gives now (e.g. {stale[0].folder.name}: "
                 f"{', '.join(stale[0].fields[:3])}); delete them to rerun, or use another --out"
             )
+        _claim(folder, study, overwrite)
         shutil.rmtree(folder / RUNNING, ignore_errors=True)
         run.skipped = (len(chosen) if chosen is not None else len(all_specs)) - len(todo)
         write_text_atomic(folder / "study.toml", study.path.read_text())
         backend = _run_ray(todo, ray, retries) if ray else _run_local(todo, workers, retries)
         bar = _progress(len(todo), study.name, progress)
+        failed_write = False
         try:
             for row in backend:
                 rows[row["trial"]] = row
@@ -334,6 +410,9 @@ def run_study(
                     bar.set_postfix(done=run.ran - run.failed, failed=run.failed,
                                     left=len(todo) - run.ran, refresh=False)
                     bar.update(1)
+        except BaseException as exc:
+            failed_write = _output_fault(exc) is not None
+            raise
         finally:
             backend.close()  # stops workers still running when interrupted
             if bar is not None:
@@ -345,5 +424,6 @@ def run_study(
                         rows[spec.cell_id] = row
             run.rows = [rows[s.cell_id] for s in all_specs if s.cell_id in rows]
             shutil.rmtree(folder / RUNNING, ignore_errors=True)
-            write_report(run)
+            if not failed_write:  # a full or unwritable disk takes no report either
+                write_report(run)
     return run

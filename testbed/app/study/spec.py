@@ -19,6 +19,7 @@ import it before their thread limits are set.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import re
@@ -147,6 +148,13 @@ def _axis_data(axis: str, value: Any) -> dict[str, Any]:
     if axis == "size":
         return {"terrain": {"size": list(value)}}
     return _nest(axis, value)
+
+
+def study_digest(path: Path) -> str:
+    """Return the sha256 of a study file's parsed content (comments and layout left out)."""
+    data = load_toml(Path(path), "study file")
+    text = json.dumps(data, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def load_study(path: Path) -> Study:
