@@ -171,14 +171,20 @@ SERVE = [
 ]
 
 
-def _serve(tmp: Path, mcap: Path) -> subprocess.Popen[str]:
-    """Start `fourcnet serve --mcap` free-running with no stack; return it once serving."""
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a script's background job has it
+
+
+def _serve(tmp: Path, mcap: Path, background: bool = False) -> subprocess.Popen[str]:
+    """Start `fourcnet serve --mcap` free-running with no stack; return it once serving.
+    ``background``: with SIGINT ignored, as `cmd &` in a non-interactive shell starts it."""
     proc = subprocess.Popen(
         [*CLI, *SERVE, "--listen", f"tcp/127.0.0.1:{free_port()}", "--mcap", str(mcap)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         cwd=tmp,
+        preexec_fn=_ignore_sigint if background else None,
     )
     assert proc.stdout is not None
     line = proc.stdout.readline()  # printed once the world is built and the session open
@@ -200,15 +206,18 @@ def _clock_times(messages_: list[tuple[str, Any]]) -> list[float]:
     return [m.clock.sec + m.clock.nanosec * 1e-9 for topic, m in messages_ if topic == "/clock"]
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130)])
+@pytest.mark.parametrize(
+    ("sig", "code", "background"),
+    [(signal.SIGTERM, 143, False), (signal.SIGINT, 130, False), (signal.SIGTERM, 143, True)],
+)
 def test_serve_finishes_its_mcap_on_sigterm_and_sigint(
-    tmp_path: Path, sig: signal.Signals, code: int
+    tmp_path: Path, sig: signal.Signals, code: int, background: bool
 ) -> None:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     mcap = tmp_path / "run.mcap"
-    proc = _serve(tmp_path, mcap)
+    proc = _serve(tmp_path, mcap, background)
     time.sleep(3.0)  # 15 s simulated at 5x: several flushes and chunks
     proc.send_signal(sig)
     rc, err = _ended(proc)
@@ -249,6 +258,34 @@ def test_serve_killed_outright_leaves_the_flushed_chunks_readable(tmp_path: Path
     # At least the chunks flushed before the last second (5 ticks of 0.1 s per wall second).
     assert len(times) >= 10 and times == sorted(times)
     assert sum(t == "/robot0/scan" for t, _ in decoded) >= 10
+
+
+def test_robot_ends_on_sigterm_with_one_line() -> None:
+    served = ServedTrial(small_trial(60.0), rate=1.0)
+    port = served.port
+    proc = subprocess.Popen(
+        [*CLI, "robot", "--id", "0", "--connect", f"tcp/127.0.0.1:{port}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not served.server.links[0].commands and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.1)
+        if not served.server.links[0].commands:
+            proc.kill()
+            pytest.fail(f"the stack never drove its robot: {proc.communicate()}")
+        proc.send_signal(signal.SIGTERM)
+        rc, err = _ended(proc)
+    finally:
+        served.server.stop()
+    assert rc == 143, err
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1 and "SIGTERM" in lines[0], err
+    summary = served.join()
+    assert summary["ended"] == "stopped"
 
 
 class Stopped(Exception):
