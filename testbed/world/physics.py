@@ -228,7 +228,6 @@ class World:
         self._act = [np.asarray(bind(r.actuators).element_id) for r in self.robots]
         self._base = [int(bind(r.base).element_id) for r in self.robots]
         self._root = [bind(r.root_joint) for r in self.robots]
-        self._qvel = [int(j.dofadr) for j in self._root]  # free joint: linear velocity first
         self._casters = [
             LidarCaster(
                 cfg.lidar,
@@ -297,11 +296,6 @@ class World:
         b = self._base[i]
         x, y, z = self.data.xpos[b]
         return np.array([x, y, z, quat_yaw(self.data.xquat[b])])
-
-    def speed(self, i: int) -> float:
-        """Return robot ``i``'s horizontal ground speed in m/s (its free joint's velocity)."""
-        a = self._qvel[i]
-        return float(np.hypot(self.data.qvel[a], self.data.qvel[a + 1]))
 
     def tilt(self, i: int) -> float:
         """Return robot ``i``'s tilt in radians: the angle between its body's up axis and the

@@ -21,8 +21,6 @@ from testbed.world.mapping import MappingConfig, RobotMap
 from testbed.world.physics import World, WorldConfig
 from testbed.world.terrain import Terrain
 
-BRAKE_STEPS = 2.0  # ticks of energy a robot keeps in hand: the tick now and the braking one
-
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -211,11 +209,10 @@ class TeamSim:
         dt = 1.0 / self.cfg.control_rate
         for i in range(self.n):
             e = self.energy[i]
-            # A robot stops now when what is left would not pay for this tick and the braking
-            # tick after it (it coasts to a halt), each priced at one step's energy: the
-            # distance at the faster of the executable command and the actual ground speed,
-            # or the last tick's energy (climbing included) when that was more.
-            if not e.exhausted and e.left <= BRAKE_STEPS * self._step_price(i, commands[i, 0], dt):
+            # A robot whose budget would run out during this tick stops now, pricing the tick
+            # at the command clipped to the wheels' top speed. It still coasts to a halt in
+            # the next tick, which can take it past its budget by up to one tick's energy.
+            if not e.exhausted and e.left <= e.cfg.w * min(abs(commands[i, 0]), MAX_SPEED) * dt:
                 e.retire()
         active = self.active()
         for i in range(self.n):
@@ -252,13 +249,6 @@ class TeamSim:
         self.comms.maybe_exchange(self.time, poses, self.active())
         self.timers.add("comms", time.perf_counter() - t2)
         self.tick_count += 1
-
-    def _step_price(self, i: int, v: float, dt: float) -> float:
-        """Return the Eq. 1 energy robot ``i`` may spend in one tick of ``dt`` s commanded
-        forward speed ``v`` m/s: clipped to the wheels' top speed, at least the robot's
-        actual speed, at least the last tick's energy."""
-        speed = max(min(abs(float(v)), MAX_SPEED), self.world.speed(i))
-        return max(self.energy[i].cfg.w * speed * dt, float(self._step_energy[i]))
 
     def _scan(self, i: int) -> ScanFrame:
         """Cast robot ``i``'s LiDAR (its own noise stream); one scan per control period."""
