@@ -170,3 +170,37 @@ def test_file_world_obstacles_are_unchanged(tmp_path: Path) -> None:
         assert all(np.array_equal(p, q) for p, q in zip(a.pieces, b.pieces, strict=True))
     assert np.array_equal(rasterize(terrain.obstacles, mask.shape, 0.1), mask)
     assert np.array_equal(terrain.grid.obstacles, mask)
+
+
+def test_passable_components_kept_locally_match_a_full_labelling() -> None:
+    # The join check's passable space is updated around each obstacle; its component sizes
+    # must be those of labelling the whole grid again, for splits and non-splits alike.
+    import numpy as np
+    from scipy import ndimage
+
+    from testbed.world.placement import _Passable
+
+    rng = np.random.default_rng(7)
+    blocked = np.zeros((90, 120), dtype=bool)
+    blocked[[0, -1], :] = blocked[:, [0, -1]] = True
+    space = _Passable(blocked.copy())
+    paths = set()
+    for _ in range(400):
+        h, w = rng.integers(1, 12, size=2)
+        r, c = rng.integers(0, 90 - h), rng.integers(0, 120 - w)
+        grown = rng.uniform(size=(h, w)) < 0.8
+        sl = (slice(r, r + h), slice(c, c + w))
+        largest, newly, change = space.test(sl, grown)
+        expect = blocked.copy()
+        expect[sl] |= grown
+        labels, n = ndimage.label(~expect)
+        sizes = np.bincount(labels.ravel())[1:]
+        assert largest == (int(sizes.max()) if n else 0)
+        assert newly == int((grown & ~blocked[sl]).sum())
+        if rng.uniform() < 0.7:  # commit most, so the grid fills and components split
+            space.commit(change)
+            blocked = expect
+            paths.add(change[0])
+            assert sorted(space.sizes[space.sizes > 0]) == sorted(sizes[sizes > 0])
+            assert np.array_equal(space.blocked, blocked)
+    assert paths >= {"local", "full"}

@@ -189,9 +189,10 @@ class _Placer:
         if cfg.join > 0:
             self.half = _disc(cfg.min_gap / 2 / res) if cfg.min_gap > 0 else np.ones((1, 1), bool)
             e = self.half.shape[0] // 2
-            self.blocked = np.ones(shape, dtype=bool)
-            self.blocked[e : rows - e, e : cols - e] = False
-            self.passable = int((~self.blocked).sum())
+            blocked = np.ones(shape, dtype=bool)
+            blocked[e : rows - e, e : cols - e] = False
+            self.space = _Passable(blocked)
+            self.passable = int((~blocked).sum())
         self._refresh()
 
     def region(self, mask: np.ndarray | None) -> None:
@@ -284,7 +285,9 @@ class _Placer:
         wr, wc = slice(r0, r0 + win.shape[0]), slice(c0, c0 + win.shape[1])
         cand.new = int((win & ~self.occupied[wr, wc]).sum())
         if self.cfg.join > 0:
-            self.blocked, self.passable, _ = self._blocked_with(cand)
+            sl, grown = _grown(self.occupied.shape, cand.win, cand.r0, cand.c0, self.half)
+            self.passable, _, change = self.space.test(sl, grown)
+            self.space.commit(change)
         self._commit(cand)
         self.wall_group = self.groups[-1]
 
@@ -323,24 +326,15 @@ class _Placer:
         ng[grown & (ng > 0) & (ng != group)] = SEVERAL
         self._refresh_near(sl)
 
-    def _blocked_with(self, cand: _Candidate) -> tuple[np.ndarray, int, int]:
-        """Return the blocked raster with ``cand`` grown by half the gap, its largest passable
-        area (cells) and the cells ``cand`` newly blocks; ``self`` is left as it was."""
-        sl, grown = _grown(self.occupied.shape, cand.win, cand.r0, cand.c0, self.half)
-        blocked = self.blocked.copy()
-        blocked[sl] |= grown
-        newly = int((grown & ~self.blocked[sl]).sum())
-        labels, n = ndimage.label(~blocked)
-        largest = int(np.bincount(labels.ravel())[1:].max()) if n else 0
-        return blocked, largest, newly
-
     def _keeps_passable(self, cand: _Candidate) -> bool:
-        """Return whether ``cand`` leaves the passable space in one piece (and commit it)."""
-        blocked, largest, newly = self._blocked_with(cand)
+        """Return whether ``cand``, grown by half the gap, leaves the passable space in one
+        piece (and commit it)."""
+        sl, grown = _grown(self.occupied.shape, cand.win, cand.r0, cand.c0, self.half)
+        largest, newly, change = self.space.test(sl, grown)
         # Everything passable before is still reachable, but for the cells the draw covers.
         if largest < self.passable - newly - POCKET_SLACK / self.res**2:
             return False
-        self.blocked = blocked
+        self.space.commit(change)
         self.passable = largest
         return True
 
@@ -379,6 +373,69 @@ def _disc(radius_cells: float) -> np.ndarray:
     r = int(np.ceil(radius_cells))
     d = np.arange(-r, r + 1)
     return d[:, None] ** 2 + d[None, :] ** 2 < radius_cells**2
+
+
+class _Passable:
+    """The passable cells (not blocked; 4-connected, as `scipy.ndimage.label`) with their
+    connected components and each component's size, updated where an obstacle changes them.
+
+    Blocking cells can only split or shrink components. `test` first checks locally: the
+    passable cells next to the newly blocked ones, grouped by their old component, must
+    still connect inside a window around them; then no component split, and the sizes only
+    drop by the cells blocked. Otherwise it labels the whole grid again, as before. Either
+    way the sizes are exact.
+    """
+
+    MARGIN = 16  # cells around the newly blocked ones in which a detour is looked for
+
+    def __init__(self, blocked: np.ndarray) -> None:
+        self.blocked = blocked
+        self.labels, n = ndimage.label(~blocked)
+        self.sizes = np.bincount(self.labels.ravel(), minlength=n + 1)
+        self.sizes[0] = 0
+
+    def test(self, sl: tuple[slice, slice], grown: np.ndarray) -> tuple[int, int, tuple]:
+        """Return ``(largest component after, cells newly blocked, change)`` for blocking
+        ``grown`` at ``sl``; `commit` applies ``change``. Nothing changes before it."""
+        removed = grown & ~self.blocked[sl]
+        newly = int(removed.sum())
+        if newly == 0:
+            return int(self.sizes.max()), 0, ("none",)
+        rows, cols = self.blocked.shape
+        m = self.MARGIN
+        r0, r1 = max(sl[0].start - m, 0), min(sl[0].stop + m, rows)
+        c0, c1 = max(sl[1].start - m, 0), min(sl[1].stop + m, cols)
+        hole = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        hole[sl[0].start - r0 : sl[0].stop - r0, sl[1].start - c0 : sl[1].stop - c0] = removed
+        old = self.labels[r0:r1, c0:c1]
+        after = (old > 0) & ~hole
+        edge = ndimage.binary_dilation(hole) & after  # passable cells next to the hole
+        local, _ = ndimage.label(after)
+        pairs = np.unique(np.stack([old[edge], local[edge]], axis=1), axis=0)
+        if pairs.size and np.unique(pairs[:, 0]).size == pairs.shape[0]:
+            # Each old component's cells around the hole still meet: no component split.
+            sizes = self.sizes - np.bincount(old[hole], minlength=self.sizes.size)
+            return int(sizes.max()), newly, ("local", (r0, c0), hole, sizes)
+        if not pairs.size:  # the hole swallowed whole components and touches no other cell
+            sizes = self.sizes - np.bincount(old[hole], minlength=self.sizes.size)
+            return int(sizes.max()), newly, ("local", (r0, c0), hole, sizes)
+        blocked = self.blocked.copy()
+        blocked[sl] |= grown
+        labels, n = ndimage.label(~blocked)
+        sizes = np.bincount(labels.ravel(), minlength=n + 1)
+        sizes[0] = 0
+        return int(sizes.max()) if n else 0, newly, ("full", blocked, labels, sizes)
+
+    def commit(self, change: tuple) -> None:
+        """Apply a ``change`` that `test` returned."""
+        if change[0] == "local":
+            (r0, c0), hole, sizes = change[1], change[2], change[3]
+            win = (slice(r0, r0 + hole.shape[0]), slice(c0, c0 + hole.shape[1]))
+            self.blocked[win] |= hole
+            self.labels[win][hole] = 0
+            self.sizes = sizes
+        elif change[0] == "full":
+            self.blocked, self.labels, self.sizes = change[1], change[2], change[3]
 
 
 def _grown(
