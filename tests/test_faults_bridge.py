@@ -317,3 +317,36 @@ def test_a_signal_waits_for_the_record_being_written(sig: signal.Signals) -> Non
         assert signal.getsignal(signal.SIGTERM) is _raise_stopped
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def test_serve_on_a_full_disk_ends_with_one_line_and_keeps_the_partial_mcap(
+    tmp_path: Path,
+) -> None:
+    from mcap.exceptions import McapError
+    from mcap.reader import NonSeekingReader
+
+    from tests.test_faults_io import _tmpfs
+
+    disk = tmp_path / "disk"
+    with _tmpfs(disk, "100k"):
+        mcap = disk / "run.mcap"
+        proc = subprocess.run(
+            [sys.executable, "-m", "testbed.cli", "serve", "--robots", "1", "--terrain-size",
+             "8,8", "--rate", "5", "--max-time", "20", "--wait-for-robots", "0",
+             "--mcap", str(mcap)],
+            capture_output=True, text=True, timeout=120,
+        )
+        assert proc.returncode == 1, proc.stderr
+        lines = [line for line in proc.stderr.splitlines() if line.strip()]
+        assert "Traceback" not in proc.stderr and len(lines) == 1, proc.stderr
+        assert str(mcap) in lines[0] and "no space left" in lines[0]
+        partial = disk / "run.mcap.partial"
+        assert not mcap.exists() and partial.is_file() and f"kept in {partial}" in lines[0]
+        records = 0
+        with open(partial, "rb") as f:
+            try:
+                for _ in NonSeekingReader(f).iter_messages(log_time_order=False):
+                    records += 1
+            except (McapError, EOFError, struct.error):
+                pass  # the chunk the disk could not take
+        assert records > 0
