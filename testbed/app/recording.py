@@ -65,6 +65,8 @@ LIVE_BATCHER = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1), flush_num_
 
 FLUSH_TIMEOUT_S = 60.0
 """Seconds `TrialRecorder.close` waits for rerun to write out what was logged."""
+FULL_FLUSH_TIMEOUT_S = 1.0
+"""Seconds it waits when the recording's file system is already full."""
 
 
 def _device_full(folder: Path) -> bool:
@@ -330,22 +332,26 @@ class TrialRecorder:
             for name in self.robot_names:  # held-back paths / trails / goals go out last
                 self._flush_pending(name, force=True)
             self._closed = True
+        full = self.path is not None and _device_full(self.path.parent)
         try:
-            # Bounded: a sink that failed (a full disk) must not block the trial forever.
-            self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            # Bounded: a sink that failed (a full disk) must not block the trial; on a disk
+            # that is already full the file cannot be finished, so waiting is pointless.
+            self._rec.flush(timeout_sec=FULL_FLUSH_TIMEOUT_S if full else FLUSH_TIMEOUT_S)
         except RuntimeError as err:  # rerun raises when a gRPC sink never connected
-            full = self.path is not None and _device_full(self.path.parent)
-            if full:  # the file sink failed on a full disk: the recording is cut short
-                self._rec.disconnect()
-                raise OutputFull(
-                    f"{self.path}: no space left on the device (ENOSPC); free some space or "
-                    "pick another output folder (--out), then rerun"
-                ) from None
-            where = f"; {self.path} is still written" if self.path is not None else ""
-            warnings.warn(
-                f"rerun viewer link of {self.recording_id!r} failed: {err}{where}",
-                RuntimeWarning,
-                stacklevel=2,
+            full = full or (self.path is not None and _device_full(self.path.parent))
+            if not full:
+                where = f"; {self.path} is still written" if self.path is not None else ""
+                warnings.warn(
+                    f"rerun viewer link of {self.recording_id!r} failed: {err}{where}",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+        full = full or (self.path is not None and _device_full(self.path.parent))
+        if full:  # the file sink failed on a full disk: the recording is cut short
+            self._rec.disconnect()
+            raise OutputFull(
+                f"{self.path}: no space left on the device (ENOSPC); free some space or "
+                "pick another output folder (--out), then rerun"
             )
         self._rec.disconnect()
 

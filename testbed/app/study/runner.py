@@ -54,6 +54,9 @@ DEFAULT_RETRIES = 2
 """Times a trial is resubmitted after its worker process died (not after it raised)."""
 TEARDOWN_S = 5.0
 """Seconds stopped workers get to exit before they are killed (SIGKILL)."""
+FULL_DISK_S = 2.0
+"""Seconds the study folder's file system may stay full while no trial finishes before the
+study stops with `OutputFull` (its workers are then stopped within `TEARDOWN_S`)."""
 
 
 def _output_fault(exc: BaseException) -> Exception | None:
@@ -231,8 +234,13 @@ def _run_local(specs: list[TrialSpec], workers: int, retries: int) -> Iterator[d
         pending = []
         try:
             left = set(futures)
+            full_since: float | None = None
             while left:
-                done, left = wait(left, return_when=FIRST_COMPLETED)
+                done, left = wait(left, timeout=1.0, return_when=FIRST_COMPLETED)
+                if not done:  # a worker stuck on a full disk must not hold the study
+                    full_since = _still_full(specs[0].folder, full_since)
+                    continue
+                full_since = None
                 for fut in done:
                     spec = futures[fut]
                     try:
@@ -246,6 +254,23 @@ def _run_local(specs: list[TrialSpec], workers: int, retries: int) -> Iterator[d
                     yield row
         finally:
             _stop_pool(pool)
+
+
+def _still_full(folder: Path, since: float | None) -> float | None:
+    """Return since when the file system of ``folder`` has been full (None: it is not);
+    raise `OutputFull` once that is longer than `FULL_DISK_S` with no trial finishing."""
+    try:
+        full = os.statvfs(folder).f_bavail == 0
+    except OSError:
+        full = False
+    if not full:
+        return None
+    now = time.monotonic()
+    since = now if since is None else since
+    if now - since > FULL_DISK_S:
+        raise OutputFull(f"{folder}: no space left on the device (ENOSPC); free some space or "
+                         "pick another output folder (--out), then rerun")
+    return since
 
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
