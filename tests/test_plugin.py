@@ -73,8 +73,15 @@ def _study(tmp_path: Path, *flags: str) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-def test_a_two_worker_study_runs_the_plugin_predictor_and_planner(tmp_path: Path) -> None:
-    rows = _study(tmp_path, "--workers", "2")
+@pytest.fixture(scope="module")
+def two_workers(tmp_path_factory) -> tuple[Path, list[dict[str, str]]]:
+    """The plugin study on two spawned workers: its folder and rows."""
+    tmp = tmp_path_factory.mktemp("two")
+    return tmp, _study(tmp, "--workers", "2")
+
+
+def test_a_two_worker_study_runs_the_plugin_predictor_and_planner(two_workers) -> None:
+    tmp_path, rows = two_workers
     assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
     assert {r["predictor"] for r in rows} == {"nearest-fill", "npe"}
     for r in rows:
@@ -85,8 +92,8 @@ def test_a_two_worker_study_runs_the_plugin_predictor_and_planner(tmp_path: Path
         assert float(r["team_coverage"]) > 0
 
 
-def test_a_local_ray_study_gives_the_same_rows(tmp_path: Path) -> None:
-    local = _study(tmp_path / "local", "--workers", "1")
+def test_a_local_ray_study_gives_the_same_rows(two_workers, tmp_path: Path) -> None:
     on_ray = _study(tmp_path / "ray", "--ray", "auto")
     keep = ("trial", "status", "team_coverage")
-    assert [{k: r[k] for k in keep} for r in on_ray] == [{k: r[k] for k in keep} for r in local]
+    assert [{k: r[k] for k in keep} for r in on_ray] == [
+        {k: r[k] for k in keep} for r in two_workers[1]]
