@@ -44,19 +44,34 @@ def _study(tmp_path: Path, name: str = "tiny", grid: str = "seed = [0, 1]", *,
     return path
 
 
-def _fourcnet(*args: str, timeout: float = 120) -> tuple[int, str, float]:
-    """Return (exit code, stderr, wall seconds) of a `fourcnet` subprocess."""
+def _fourcnet(*args: str, timeout: float = 120,
+              full: Path | None = None) -> tuple[int, str, float]:
+    """Return (exit code, stderr, wall seconds) of a `fourcnet` subprocess; with ``full``, the
+    seconds are those from when the file system of ``full`` first had no free block."""
     t0 = time.monotonic()
     env = {**os.environ, "PYTHONFAULTHANDLER": "1"}  # a hang dumps every thread's stack
     proc = subprocess.Popen([*FOURCNET, *args], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, env=env)
     try:
+        if full is not None:
+            while proc.poll() is None and os.statvfs(full).f_bavail > 0:
+                if time.monotonic() - t0 > timeout:
+                    raise subprocess.TimeoutExpired(proc.args, timeout)
+                time.sleep(0.05)
+            t0 = time.monotonic()
         _, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.send_signal(signal.SIGABRT)
         _, err = proc.communicate(timeout=30)
         pytest.fail(f"hung for {timeout} s; its threads:\n{err[-6000:]}")
     return proc.returncode, err, time.monotonic() - t0
+
+
+def _one_line(err: str) -> str:
+    """Return stderr's only line, checking there is exactly one and no traceback."""
+    line = _last_line(err)
+    assert len([ln for ln in err.splitlines() if ln.strip()]) == 1, err
+    return line
 
 
 def _last_line(err: str) -> str:
@@ -115,20 +130,23 @@ def test_a_study_on_a_full_disk_ends_with_one_line_and_leaves_nothing_half_writt
     mnt = tmp_path / "full"
     with _tmpfs(mnt):
         code, err, wall = _fourcnet("study", str(path), "--out", str(mnt),
-                                    "--workers", str(workers), "--no-progress", timeout=90)
-        line = _last_line(err)
+                                    "--workers", str(workers), "--no-progress", timeout=90,
+                                    full=mnt)
+        line = _one_line(err)
         assert code == 1, err
         assert line.startswith("fourcnet: run failed:") and "no space left" in line, line
         assert str(mnt) in line
-        assert wall < 60, f"took {wall:.0f} s"  # a trial is ~3 s; the teardown waits <= 5 s
+        assert wall < 10, f"ended {wall:.1f} s after the disk filled"
         assert _half_written(mnt / "tiny") == []
 
 
 def test_run_on_a_full_disk_exits_1_with_one_line_and_no_truncated_run_folder(tmp_path):
     mnt = tmp_path / "full"
     with _tmpfs(mnt):
-        code, err, _ = _fourcnet("run", *TINY_RUN, "--record", "true", "--out", str(mnt))
-        line = _last_line(err)
+        code, err, wall = _fourcnet("run", *TINY_RUN, "--record", "true", "--out", str(mnt),
+                                    full=mnt)
+        line = _one_line(err)
+        assert wall < 10, f"ended {wall:.1f} s after the disk filled"
         assert code == 1, err
         assert line.startswith("fourcnet: run failed:") and "no space left" in line, line
         study = mnt / "default"

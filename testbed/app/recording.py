@@ -31,8 +31,14 @@ from types import TracebackType
 
 import cv2
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
+
+# rerun's file sink and stream log their own write errors on stderr; a trial reports a failed
+# recording as one line (`OutputFull` naming recording.rrd), so those logs are off unless
+# RUST_LOG says.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
+
+import rerun as rr  # noqa: E402 - after its log filter
+import rerun.blueprint as rrb  # noqa: E402
 
 from testbed.core.maps import OBSTACLE_HEIGHT, GridMap
 from testbed.core.runio import OutputFull
