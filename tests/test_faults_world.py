@@ -10,9 +10,11 @@ from pathlib import Path
 import pytest
 
 from testbed.app.trial import Trial, TrialConfig
+from testbed.world.jackal import MAX_SPEED
 
-# One control tick's energy at the planner's top speed (1 m/s) and the 10 Hz control rate.
-STEP_ENERGY = 1.0 * 1.0 * 0.1
+# One control tick's energy at the wheels' top speed (the speed the pre-check prices a tick
+# at) and the 10 Hz control rate, at the default w = 1 energy unit per metre.
+STEP_ENERGY = 1.0 * MAX_SPEED * 0.1
 
 
 def _overshoots(cfg: TrialConfig, out: Path) -> list[float]:
