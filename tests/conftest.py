@@ -62,3 +62,28 @@ def small_trial(tmp_path_factory: pytest.TempPathFactory) -> TrialRun:
     first_view = 100 * max(m.coverage() for m in trial.sim.maps)
     summary = trial.run()
     return TrialRun(trial=trial, summary=summary, first_view=first_view, out_root=root)
+
+
+# The files that take longest, started first: with two xdist workers taking whole files
+# (`--dist loadfile`), a long file left for the end would run alone on one core.
+SLOW_FIRST = (
+    "tests/testbed/test_study.py",
+    "tests/test_faults_io.py",
+    "tests/test_faults_bridge.py",
+    "tests/testbed/test_bridge_e2e.py",
+    "tests/test_packaging.py",
+    "tests/test_faults_world.py",
+    "tests/test_plugin.py",
+    "tests/test_identity.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Run the files of `SLOW_FIRST` before the others (stable order otherwise)."""
+    root = Path(str(config.rootpath))
+
+    def rank(item: pytest.Item) -> int:
+        rel = Path(str(item.path)).relative_to(root).as_posix()
+        return SLOW_FIRST.index(rel) if rel in SLOW_FIRST else len(SLOW_FIRST)
+
+    items.sort(key=rank)

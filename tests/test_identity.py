@@ -11,8 +11,6 @@ a command (docs/results.md):
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -37,12 +35,14 @@ CASES = [
 
 @pytest.mark.parametrize("key,flags", CASES, ids=[c[0].split("/")[0] for c in CASES])
 def test_core_trial_matches_the_reference(key: str, flags: list[str], tmp_path: Path) -> None:
-    out = tmp_path / "out"
-    proc = subprocess.run(
-        [sys.executable, "-m", "testbed.cli", "run", "--out", str(out), "--no-record",
-         "--no-progress", *flags],
-        capture_output=True, text=True, timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
-    (summary,) = out.glob("*/*/summary.json")
-    assert json.loads(summary.read_text())["team_coverage"] == EXACT[key]
+    # The flags go through `fourcnet run`'s own parsing (presets, files, flags), in-process.
+    from testbed.app.run_cli import RunArgs, parse_trial_args
+    from testbed.app.trial import Trial
+
+    args, cfg = parse_trial_args(RunArgs, ["--no-record", "--no-progress", *flags],
+                                 "fourcnet run")
+    summary = Trial(cfg, out_root=tmp_path).run()
+    assert cfg.trial_id == key.split("/")[1]
+    assert summary["team_coverage"] == EXACT[key]
+    on_disk = json.loads((tmp_path / cfg.study / cfg.trial_id / "summary.json").read_text())
+    assert on_disk["team_coverage"] == EXACT[key]
