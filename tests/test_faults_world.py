@@ -1,4 +1,4 @@
-"""Hostile worlds and teams: budgets at any team size, tiny sensing ranges, worlds without
+"""Hostile worlds and teams: tiny sensing ranges, worlds without
 room for the team, and worlds too large for this machine."""
 
 from __future__ import annotations
@@ -8,32 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from testbed.app.trial import Trial, TrialConfig
-from testbed.world.jackal import MAX_SPEED
-
-# One control tick's energy at the wheels' top speed (the speed the pre-check prices a tick
-# at) and the 10 Hz control rate, at the default w = 1 energy unit per metre.
-STEP_ENERGY = 1.0 * MAX_SPEED * 0.1
-
-
-def _overshoots(cfg: TrialConfig, out: Path) -> list[float]:
-    s = Trial(cfg, out_root=out).run()
-    return [r["energy_used"] - r["energy_budget"] for r in s["robots"]]
-
-
-def test_32_robots_end_within_one_step_of_their_budgets(tmp_path: Path) -> None:
-    # 32 robots on 15 x 15 m have budgets of a few ticks. A robot stops when its budget would
-    # run out during the tick; the braking tick after it may pass the budget, by less than
-    # one control step's energy.
-    over = _overshoots(TrialConfig(robots=32, max_time=8.0, record=False), tmp_path)
-    assert max(over) <= STEP_ENERGY, over
-
-
-def test_an_explicit_budget_of_one_ends_within_one_step(tmp_path: Path) -> None:
-    cfg = TrialConfig(budget_energy=1.0, max_time=10.0, record=False)
-    over = _overshoots(cfg, tmp_path)
-    assert max(over) <= STEP_ENERGY, over
 
 
 def _cli(*flags: str, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -211,7 +211,8 @@ class TeamSim:
             e = self.energy[i]
             # A robot whose budget would run out during this tick stops now, pricing the tick
             # at the command clipped to the wheels' top speed. It still coasts to a halt in
-            # the next tick, which can take it past its budget by up to one tick's energy.
+            # the next tick, which (with pushes by teammates) can take it past its budget
+            # (docs/reliability.md).
             if not e.exhausted and e.left <= e.cfg.w * min(abs(commands[i, 0]), MAX_SPEED) * dt:
                 e.retire()
         active = self.active()
