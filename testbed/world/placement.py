@@ -412,11 +412,9 @@ class _Passable:
         edge = ndimage.binary_dilation(hole) & after  # passable cells next to the hole
         local, _ = ndimage.label(after)
         pairs = np.unique(np.stack([old[edge], local[edge]], axis=1), axis=0)
-        if pairs.size and np.unique(pairs[:, 0]).size == pairs.shape[0]:
-            # Each old component's cells around the hole still meet: no component split.
-            sizes = self.sizes - np.bincount(old[hole], minlength=self.sizes.size)
-            return int(sizes.max()), newly, ("local", (r0, c0), hole, sizes)
-        if not pairs.size:  # the hole swallowed whole components and touches no other cell
+        if np.unique(pairs[:, 0]).size == pairs.shape[0]:
+            # Each old component's cells around the hole still meet (or the hole swallowed
+            # whole components and touches no other cell): no component split.
             sizes = self.sizes - np.bincount(old[hole], minlength=self.sizes.size)
             return int(sizes.max()), newly, ("local", (r0, c0), hole, sizes)
         blocked = self.blocked.copy()

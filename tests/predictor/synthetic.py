@@ -25,3 +25,17 @@ def map_images(
     cut = np.quantile(blobs, 1 - obstacle_share, axis=(1, 2), keepdims=True)
     terrain[blobs > cut] = OBSTACLE_VALUE
     return terrain
+
+
+def held_out_samples(maps: int) -> dict[str, np.ndarray]:
+    """Return the seeded samples (seed 987654, no training set uses it) of ``maps`` maps of
+    the small preset: truth, observed mask, last trajectory image and observed image."""
+    from predictor.data.samples import make_map_samples
+    from predictor.presets import get_preset
+
+    rows = [s for k in range(maps) for s in make_map_samples(get_preset("small").data, 987654, k)]
+    truth = np.stack([r["truth"] for r in rows]).astype(np.float32) / 255.0
+    mask = np.stack([r["observed"] for r in rows])
+    traj = np.stack([r["trajectories"][-1] for r in rows]).astype(np.float32)
+    return {"truth": truth, "mask": mask, "traj": traj,
+            "obs": np.where(mask, truth, 0.0).astype(np.float32)}

@@ -12,6 +12,7 @@ import pytest
 from predictor import registry
 from predictor.base import NonPredictive, Oracle
 from testbed.core.config import ConfigError
+from tests.predictor.synthetic import held_out_samples
 
 CORE = {"npe", "oracle", "inpaint", "db", "unet-reg", "aem", "taem", "4cnet", "4cnet-nocn",
         "4cnet-cm", "4cnet-paper"}
@@ -84,14 +85,7 @@ PINNED = {
 @pytest.fixture(scope="module")
 def batch() -> dict[str, np.ndarray]:
     """Return 16 seeded samples of two maps no training set uses (seed 987654)."""
-    from predictor.data.samples import make_map_samples
-    from predictor.presets import get_preset
-
-    rows = [s for k in range(2) for s in make_map_samples(get_preset("small").data, 987654, k)]
-    truth = np.stack([r["truth"] for r in rows]).astype(np.float32) / 255.0
-    mask = np.stack([r["observed"] for r in rows])
-    traj = np.stack([r["trajectories"][-1] for r in rows]).astype(np.float32)
-    return {"mask": mask, "traj": traj, "obs": np.where(mask, truth, 0.0).astype(np.float32)}
+    return held_out_samples(2)
 
 
 @pytest.mark.parametrize("name", sorted(PINNED))

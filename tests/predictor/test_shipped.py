@@ -9,16 +9,13 @@ from predictor import metrics, registry
 from predictor.data.samples import make_map_samples
 from predictor.learned import weights_path
 from predictor.presets import get_preset
+from tests.predictor.synthetic import held_out_samples
 
 
 @pytest.fixture(scope="module")
 def fixed_set() -> dict[str, np.ndarray]:
     """Return 24 seeded samples from maps no training set uses (seed 987654)."""
-    rows = [s for k in range(3) for s in make_map_samples(get_preset("small").data, 987654, k)]
-    truth = np.stack([r["truth"] for r in rows]).astype(np.float32) / 255.0
-    mask = np.stack([r["observed"] for r in rows])
-    traj = np.stack([r["trajectories"][-1] for r in rows]).astype(np.float32)
-    return {"truth": truth, "mask": mask, "traj": traj, "obs": np.where(mask, truth, 0.0)}
+    return held_out_samples(3)
 
 
 SHIPPED = ["unet-reg", "4cnet", "4cnet-cm"]
