@@ -180,3 +180,36 @@ def test_passable_components_kept_locally_match_a_full_labelling() -> None:
             assert sorted(space.sizes[space.sizes > 0]) == sorted(sizes[sizes > 0])
             assert np.array_equal(space.blocked, blocked)
     assert paths >= {"local", "full"}
+
+
+# One control tick's energy at the wheels' top speed (2 m/s, testbed.world.jackal.MAX_SPEED)
+# and the 10 Hz control rate, with Eq. 1's w = 1.
+STEP_ENERGY = 1.0 * 2.0 * 0.1
+
+
+def _overshoots(cfg, out: Path) -> tuple[list[float], list[float]]:
+    from testbed.app.trial import Trial
+
+    s = Trial(cfg, out_root=out).run()
+    over = [r["energy_used"] - r["energy_budget"] for r in s["robots"]]
+    return over, [r["distance_passive"] for r in s["robots"]]
+
+
+def test_32_robots_end_within_one_step_of_their_budgets(tmp_path: Path) -> None:
+    from testbed.app.trial import TrialConfig
+
+    # 32 robots on 15 x 15 m have budgets of 0.94, a few ticks each, and crowd each other:
+    # a stopped robot can be pushed tenths of a metre by teammates (0.38 m on seed 2). Pushes
+    # are not its own driving and are not charged; they show as distance_passive.
+    s_cfg = TrialConfig(robots=32, max_time=8.0, record=False, seed=2)
+    over, passive = _overshoots(s_cfg, tmp_path)
+    assert len(over) == 32
+    assert max(over) <= STEP_ENERGY, over
+    assert sum(passive) > 0.0, passive
+
+
+def test_explicit_budget_is_kept_within_one_step(tmp_path: Path) -> None:
+    from testbed.app.trial import TrialConfig
+
+    over, _ = _overshoots(TrialConfig(budget_energy=1.0, max_time=10.0, record=False), tmp_path)
+    assert max(over) <= STEP_ENERGY, over

@@ -421,6 +421,7 @@ class Trial:
                 "energy_abandoned_goals": stats[i]["energy_abandoned_goals"],
                 "energy_seen_ground": float(sim.energy_seen_ground[i]),
                 "distance": e.distance,
+                "distance_passive": e.passive,
                 "climbed": e.climbed,
                 "obstacle_contact_ticks": int(sim.contacts[i, 0]),
                 "robot_contact_ticks": int(sim.contacts[i, 1]),

@@ -30,6 +30,11 @@ class EnergyMeter:
     The trial loop feeds it the robot's pose every control tick (10 Hz): at 1 m/s that is a
     10 cm chord, so curvature is resolved, while the suspension's sub-millimetre bounces at
     500 Hz are not counted as climbing.
+
+    Only the robot's own driving is charged. Once the robot has stopped (budget spent, retired
+    or tipped over), the next tick is its braking tick and is charged; motion after it is
+    passive (pushed by a teammate, sliding, tumbling) and is counted in ``passive`` metres,
+    not in ``used``.
     """
 
     def __init__(self, cfg: EnergyConfig, budget: float, start_xyz: np.ndarray) -> None:
@@ -39,6 +44,8 @@ class EnergyMeter:
         self.distance = 0.0
         self.climbed = 0.0
         self.retired = False  # stopped early so braking stays within the budget
+        self.passive = 0.0  # horizontal metres moved after the braking tick, not charged
+        self._braked = False
         self._last = np.asarray(start_xyz, dtype=np.float64)[:3].copy()
 
     def update(self, xyz: np.ndarray) -> float:
@@ -46,6 +53,12 @@ class EnergyMeter:
         xyz = np.asarray(xyz, dtype=np.float64)[:3]
         dd = float(np.linalg.norm(xyz[:2] - self._last[:2]))
         dz = float(xyz[2] - self._last[2])
+        if self.exhausted:
+            if self._braked:
+                self.passive += dd
+                self._last = xyz.copy()
+                return 0.0
+            self._braked = True
         e = self.cfg.w * dd + self.cfg.k * max(0.0, dz)
         self.used += e
         self.distance += dd

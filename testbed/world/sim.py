@@ -210,9 +210,8 @@ class TeamSim:
         for i in range(self.n):
             e = self.energy[i]
             # A robot whose budget would run out during this tick stops now, pricing the tick
-            # at the command clipped to the wheels' top speed. It still coasts to a halt in
-            # the next tick, which (with pushes by teammates) can take it past its budget
-            # (docs/reliability.md).
+            # at the command clipped to the wheels' top speed. It coasts to a halt in this
+            # tick, which is charged; being pushed afterwards is not (EnergyMeter).
             if not e.exhausted and e.left <= e.cfg.w * min(abs(commands[i, 0]), MAX_SPEED) * dt:
                 e.retire()
         active = self.active()
