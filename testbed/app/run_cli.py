@@ -1,9 +1,11 @@
-"""``fourcnet run``: one exploration trial from flags, a TOML file and a world preset.
+"""``fourcnet run``: one exploration trial from flags, a config file and a world preset.
 
 Every TrialConfig field is a flag (``--seed``, ``--terrain.size 30 30``, ``--sim.comms.csp
 0.5``; dashed spellings such as ``--terrain-size 30,30`` are accepted too);
-``--config FILE.toml`` reads the same fields from TOML. Precedence, lowest first: the
-TrialConfig defaults, the ``--world`` preset (`testbed.app.worlds`), the TOML file, the flags.
+``--config FILE.toml`` reads the same fields from TOML, and ``--config FILE.json`` from a
+run folder's config.json (the run's resolved config, so it reproduces the run). Precedence,
+lowest first: the TrialConfig defaults, the ``--world`` preset (`testbed.app.worlds`), the
+config file, the flags.
 ``--help`` shows the defaults that apply, so with ``--config`` or ``--world`` it shows theirs.
 """
 
@@ -19,7 +21,7 @@ import tyro
 from testbed.app.trial import TrialConfig
 from testbed.app.worlds import trial_config
 from testbed.core.cli import flag_overrides, parse, scan
-from testbed.core.config import load_toml, merge
+from testbed.core.config import load_config_file, merge
 
 A = TypeVar("A")
 
@@ -29,8 +31,9 @@ class RunArgs:
     """Run one exploration trial (default: 15 x 15 m, 3 robots) into OUT/<study>/<trial-id>/."""
 
     config: Path | None = None
-    """TOML file of TrialConfig fields (nested tables: [terrain], [sim.comms], ...); flags
-    override it, and it overrides the --world preset."""
+    """TOML file of TrialConfig fields (nested tables: [terrain], [sim.comms], ...), or a run
+    folder's config.json (reruns that trial); flags override it, and it overrides the --world
+    preset."""
     out: Path = Path("runs/out")
     """Root of the run folders."""
     viewer: bool = False
@@ -58,7 +61,7 @@ def parse_trial_args(
     world = scan(argv, cls, ("trial", "world"))
     data: dict[str, Any] = {}
     if config is not None:
-        data = load_toml(Path(config), "--config")
+        data = load_config_file(Path(config), "--config")
         data.pop("trials", None)
     base = trial_config(data if world is None else merge(data, {"world": world}))
     args = parse(cls, argv, prog, description, default=replace(cls(), trial=base))

@@ -10,6 +10,7 @@ error types every command maps to exit codes.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import numbers
 import tomllib
@@ -142,6 +143,30 @@ def load_toml(path: Path, what: str) -> dict[str, Any]:
         raise ConfigError(f"{what} {path}: not valid TOML ({exc})") from None
     except OSError as exc:
         raise ConfigError(f"{what} {path}: cannot read it ({exc.strerror})") from None
+
+
+def load_config_file(path: Path, what: str) -> dict[str, Any]:
+    """Return the table of a config file: JSON for a ``.json`` file (a run folder's
+    config.json), TOML otherwise; ConfigError ``"<what> <path>: ..."`` naming the line of a
+    syntax error."""
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        return load_toml(path, what)
+    if not path.is_file():
+        raise ConfigError(f"{what} {path}: no such file")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{what} {path}: not valid JSON (line {exc.lineno}, column "
+                          f"{exc.colno}: {exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{what} {path}: not valid JSON ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(f"{what} {path}: cannot read it ({exc.strerror})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{what} {path}: expected a JSON object of config fields, got "
+                          f"{type(data).__name__}")
+    return data
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
