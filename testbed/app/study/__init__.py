@@ -1,7 +1,8 @@
 """Studies: a TOML grid of trials (paper Table II), validated up front and run resumably.
 
-- `spec`: the study file (`load_study`), its grid of trials (`expand`, ``--only``) and the
-  rows of results.csv (`row_of`, `StudyRun`);
+- `spec`: the study file (`load_study`), its grid of trials (`expand`, ``--only``), the
+  trials ``--record`` records (`record_scope`) and the rows of results.csv (`row_of`,
+  `StudyRun`);
 - `runner`: the trials on local worker processes or Ray tasks (`run_one`, `run_study`);
 - `report`: results.csv, table.md with its tests, and the figures (`write_report`);
 - `cli`: ``fourcnet study`` (`StudyArgs`, `main`).
@@ -17,6 +18,7 @@ from testbed.app.study.runner import DEFAULT_RETRIES, collect, run_one, run_stud
 from testbed.app.study.spec import (
     COLUMNS,
     ENCODED,
+    RECORD_ALL,
     RESULTS,
     Study,
     StudyRun,
@@ -25,8 +27,11 @@ from testbed.app.study.spec import (
     label,
     load_study,
     parse_only,
+    parse_record,
     parse_size,
     read_summary,
+    record_scope,
+    recorded,
     row_of,
 )
 
@@ -34,6 +39,7 @@ __all__ = [
     "COLUMNS",
     "DEFAULT_RETRIES",
     "ENCODED",
+    "RECORD_ALL",
     "RESULTS",
     "Study",
     "StudyArgs",
@@ -45,8 +51,11 @@ __all__ = [
     "load_study",
     "main",
     "parse_only",
+    "parse_record",
     "parse_size",
     "read_summary",
+    "record_scope",
+    "recorded",
     "row_of",
     "run_one",
     "run_study",

@@ -11,7 +11,7 @@ from typing import Annotated
 import tyro
 
 from testbed.app.study.runner import run_study
-from testbed.app.study.spec import load_study, parse_only
+from testbed.app.study.spec import load_study, parse_only, parse_record
 from testbed.core.cli import parse
 from testbed.core.config import ConfigError
 from testbed.core.signals import exit_code, handle_sigterm
@@ -41,6 +41,10 @@ class StudyArgs:
     overwrite: bool = False
     """Run into a study folder made from another study file of the same [study] name (its
     results.csv and table.md then cover this file's grid)."""
+    record: Annotated[str | None, tyro.conf.arg(metavar="N|all")] = None
+    """Record the first N trials of each table cell (every grid axis but seed), in the grid's
+    seed order, or all of them: unfinished ones run with recording on, and finished ones
+    without recording.rrd run again with it (the same trial, so the same result)."""
 
 
 def main(argv: list[str], prog: str = "fourcnet study") -> int:
@@ -48,12 +52,13 @@ def main(argv: list[str], prog: str = "fourcnet study") -> int:
     args = parse(StudyArgs, argv, prog, StudyArgs.__doc__)
     study = load_study(args.file)
     only = parse_only(args.only)
+    record = parse_record(args.record) if args.record is not None else None
     if args.workers < 1:
         raise ConfigError(f"--workers {args.workers}: give at least 1")
     handle_sigterm()  # a kill runs the same cleanup as Ctrl-C (also when called directly)
     try:
         run = run_study(study, args.out, only, workers=args.workers, ray=args.ray,
-                        progress=args.progress, overwrite=args.overwrite)
+                        progress=args.progress, overwrite=args.overwrite, record=record)
     except KeyboardInterrupt as exc:
         code = exit_code(exc)
         how = "by SIGTERM" if code == 143 else "by Ctrl-C"
@@ -62,8 +67,15 @@ def main(argv: list[str], prog: str = "fourcnet study") -> int:
         return code
     ok = sum(r["status"] == "ok" for r in run.rows)
     failed = [r for r in run.rows if r["status"] == "failed"]
-    print(f"study {study.name}: ran {run.ran} trials ({run.failed} failed), skipped "
+    again = (f", {run.rerecorded} of them finished trials run again to record them"
+             if run.rerecorded else "")
+    print(f"study {study.name}: ran {run.ran} trials ({run.failed} failed{again}), skipped "
           f"{run.skipped} finished; {ok} of {len(run.specs)} trials of the grid done")
+    if run.differed:
+        trial, old, new = run.differed[0]
+        print(f"fourcnet study: warning: {len(run.differed)} trial(s) run again to record them "
+              f"gave another team coverage than stored, e.g. {trial}: {new:.6g} % (stored "
+              f"{old:.6g} %); their folders now hold the rerun", file=sys.stderr)
     for name in ("results.csv", "table.md"):
         print(f"  {run.folder / name}")
     if failed:

@@ -3,7 +3,11 @@
 A trial runs in ``<out>/<name>/.running/`` and its folder is moved into place once its
 summary is written; a folder whose summary.json parses and has ``team_coverage`` is complete
 and is skipped on a rerun. A trial that raises is recorded as failed (``error.txt``) and rerun
-next time. Local processes and Ray tasks both call `run_one`, so the two backends give the
+next time. With ``record`` (``fourcnet study --record N``) the first N trials of each table
+cell run with recording on: a finished one without ``recording.rrd`` runs again (the same
+trial, so the same result; a rerun whose team coverage differs from the stored one is
+listed in `StudyRun.differed`), and the finished folder is replaced only once the rerun is
+complete. Local processes and Ray tasks both call `run_one`, so the two backends give the
 same rows. `run_study` writes the report (`testbed.app.study.report`) at the end, and also
 when interrupted.
 
@@ -36,6 +40,8 @@ from testbed.app.study.spec import (
     TrialSpec,
     expand,
     read_summary,
+    record_scope,
+    recorded,
     row_of,
     study_digest,
 )
@@ -99,20 +105,24 @@ def run_one(spec: TrialSpec) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     run_dir: Path | None = None
+    # A finished trial run again to record it stays in place until its rerun is complete.
+    finished = read_summary(spec.folder) is not None
     try:
-        for stale in (spec.folder, spec.scratch):
+        for stale in (spec.scratch,) if finished else (spec.folder, spec.scratch):
             if stale.exists():
                 shutil.rmtree(stale)
         trial = Trial(trial_config(spec.data), out_root=spec.scratch)
         run_dir = trial.run_dir
         summary = trial.run()
+        if spec.folder.exists():
+            shutil.rmtree(spec.folder)
         os.rename(run_dir, spec.folder)
         shutil.rmtree(spec.scratch, ignore_errors=True)
         return row_of(spec, summary)
     except Exception as exc:
         fault = _output_fault(exc)
         if fault is not None:  # the disk is full or unwritable: stop the study, keep nothing
-            for partial in (spec.scratch, spec.folder):
+            for partial in (spec.scratch,) if finished else (spec.scratch, spec.folder):
                 shutil.rmtree(partial, ignore_errors=True)
             if fault is exc:
                 raise
@@ -376,6 +386,7 @@ def run_study(
     progress: bool = False,
     retries: int = DEFAULT_RETRIES,
     overwrite: bool = False,
+    record: int | str | None = None,
 ) -> StudyRun:
     """Return the run of ``study``: its unfinished (sub-)grid trials run, the report written.
 
@@ -386,6 +397,10 @@ def run_study(
     names the study file it was made from and the hash of its parsed content; another file
     (other path, other content) of the same name is refused unless ``overwrite``. A full or
     unwritable disk stops the study with `OutputFull` / `OutputError` (no report written).
+
+    ``record`` (a number of trials per cell or ``"all"``, `spec.parse_record`) records the
+    first trials of each table cell of the selection, in the grid's seed order: unfinished
+    ones run with recording on, finished ones without ``recording.rrd`` run again with it.
     """
     # Imported here: the report needs numpy, scipy and matplotlib, which workers (they
     # import this module) must not load before their thread limits are set.
@@ -401,14 +416,23 @@ def run_study(
             tmp.unlink()
         rows: dict[str, dict[str, Any]] = {}
         todo, stale = [], []
-        for spec in all_specs:
-            if chosen is not None and spec.cell_id not in chosen:
-                continue
+        selected = [s for s in all_specs if chosen is None or s.cell_id in chosen]
+        to_record = record_scope(selected, record) if record is not None else set()
+        stored: dict[str, float] = {}  # team coverage of finished trials rerun to record them
+        for spec in selected:
             try:
                 summary = _recover(spec)
             except _Stale as exc:
                 stale.append(exc)
                 continue
+            if spec.cell_id in to_record:
+                if summary is None:
+                    todo.append(recorded(spec))
+                    continue
+                if not (spec.folder / "recording.rrd").is_file():
+                    stored[spec.cell_id] = float(summary["team_coverage"])
+                    todo.append(recorded(spec))
+                    continue
             if summary is not None:
                 rows[spec.cell_id] = row_of(spec, summary)
             else:
@@ -421,7 +445,7 @@ def run_study(
             )
         _claim(folder, study, overwrite)
         shutil.rmtree(folder / RUNNING, ignore_errors=True)
-        run.skipped = (len(chosen) if chosen is not None else len(all_specs)) - len(todo)
+        run.skipped = len(selected) - len(todo)
         write_text_atomic(folder / "study.toml", study.path.read_text())
         backend = _run_ray(todo, ray, retries) if ray else _run_local(todo, workers, retries)
         bar = _progress(len(todo), study.name, progress)
@@ -431,6 +455,11 @@ def run_study(
                 rows[row["trial"]] = row
                 run.ran += 1
                 run.failed += row["status"] != "ok"
+                if row["trial"] in stored:
+                    run.rerecorded += 1
+                    old, new = stored[row["trial"]], row["team_coverage"]
+                    if new is not None and new != old:
+                        run.differed.append((row["trial"], old, new))
                 if bar is not None:
                     bar.set_postfix(done=run.ran - run.failed, failed=run.failed,
                                     left=len(todo) - run.ran, refresh=False)

@@ -11,7 +11,9 @@ A study file has three tables::
 `testbed.app.worlds.trial_config` before anything runs. Trial folders are
 ``<out>/<name>/<cell-id>``: the cell id is the trial id (method, world and size, team, layout,
 budget, seed) followed by every other grid axis (``__csp-0.5``), so cells never share a
-folder. `row_of` makes a trial's row of results.csv from its summary.
+folder. `record_scope` picks the trials ``--record`` records (the first N of each table cell,
+in the grid's seed order) and `recorded` turns a trial into its recorded twin (same cell id:
+`record` only observes). `row_of` makes a trial's row of results.csv from its summary.
 
 This module imports neither numpy, torch nor MuJoCo at import time: spawned study workers
 import it before their thread limits are set.
@@ -24,7 +26,7 @@ import itertools
 import json
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -349,6 +351,46 @@ def expand(
     return specs
 
 
+# -- recording on demand ---------------------------------------------------------------------
+
+RECORD_ALL = "all"
+"""``--record all``: every trial of each cell."""
+
+
+def parse_record(text: str) -> int | str:
+    """Return the ``--record`` value: a number of trials per cell (1 or more) or `RECORD_ALL`."""
+    value = text.strip().lower()
+    if value == RECORD_ALL:
+        return RECORD_ALL
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"--record {text}: give the number of trials to record per cell (1 or "
+                          "more, e.g. --record 1) or all")
+    return n
+
+
+def record_scope(specs: Sequence[TrialSpec], record: int | str) -> set[str]:
+    """Return the cell ids of the first ``record`` trials of each table cell of ``specs`` (all
+    of them for `RECORD_ALL`): a table cell is every grid axis but ``seed``, and ``specs`` are
+    in the grid's order, so its trials come in the grid's seed order."""
+    cells: dict[tuple[tuple[str, Any], ...], list[str]] = {}
+    for spec in specs:
+        key = tuple((k, label(k, v)) for k, v in spec.cell if k != "seed")
+        cells.setdefault(key, []).append(spec.cell_id)
+    n = None if record == RECORD_ALL else int(record)
+    return {cid for ids in cells.values() for cid in ids[:n]}
+
+
+def recorded(spec: TrialSpec) -> TrialSpec:
+    """Return ``spec`` with `record` on; its cell id (the trial id) and results are the same,
+    since the recording only observes the trial."""
+    return replace(spec, data=merge(spec.data, {"record": True}),
+                   config={**spec.config, "record": True})
+
+
 # -- rows of results.csv ---------------------------------------------------------------------
 
 
@@ -414,3 +456,8 @@ class StudyRun:
     """Trials of the selection found complete and skipped."""
     failed: int = 0
     """Trials run now that failed."""
+    rerecorded: int = 0
+    """Finished trials run again now, with recording on, for ``--record``."""
+    differed: list[tuple[str, float, float]] = field(default_factory=list)
+    """Of those, ``(cell id, stored, rerun)`` team coverage of each whose rerun gave another
+    team coverage than its stored summary."""
