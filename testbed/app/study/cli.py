@@ -41,10 +41,11 @@ class StudyArgs:
     overwrite: bool = False
     """Run into a study folder made from another study file of the same [study] name (its
     results.csv and table.md then cover this file's grid)."""
-    record: Annotated[str | None, tyro.conf.arg(metavar="N|all")] = None
-    """Record the first N trials of each table cell (every grid axis but seed), in the grid's
-    seed order, or all of them: unfinished ones run with recording on, and finished ones
-    without recording.rrd run again with it (the same trial, so the same result)."""
+    record: Annotated[str | None, tyro.conf.arg(metavar="N")] = None
+    """Record the first N trials (or all) of each table cell, in the grid's seed order:
+    unfinished ones run with recording on, finished ones without recording.rrd run
+    again with it (the same trial, so the same result). A cell is every grid axis but
+    seed."""
 
 
 def main(argv: list[str], prog: str = "fourcnet study") -> int:
