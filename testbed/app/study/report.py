@@ -11,6 +11,7 @@ import csv
 import io
 import json
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -221,16 +222,184 @@ def _listed(items: list[str], cap: int = 50) -> list[str]:
 
 
 # -- figures ---------------------------------------------------------------------------------
+#
+# Each figure is drawn from plain numbers (`Panel` / `Series`) that a pure function computes
+# from the rows and trial folders, so what a picture shows can be checked without reading
+# pixels. A panel is one cell of the grid: every axis of table.md's rows (world, size, budget,
+# and any other multi-valued axis such as robots or CSP) fixed, so no line or bar pools
+# trials of unlike settings.
+
+FRACTION_POINTS = 101
+"""Points of coverage_energy.png's shared x axis (team energy used / team budget)."""
+SPREAD = "± 1 std shaded"
+"""What the band around each mean line of coverage_energy.png is."""
 
 
-def _figure(ncols: int, nrows: int = 1, w: float = 4.2, h: float = 3.2):
+@dataclass(frozen=True)
+class Series:
+    """One method's values in one panel: mean, sample std (ddof 1) and trial count per x.
+
+    std is NaN where n < 2 (no spread is drawn there); mean is NaN where n = 0.
+    """
+
+    method: str
+    x: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    n: np.ndarray
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One panel of a figure: the grid cell it shows and one `Series` per method present."""
+
+    title: str
+    series: list[Series]
+    ticks: list[str] = field(default_factory=list)
+    """Category names at x = 0, 1, ... (bars); empty for a numeric x axis."""
+
+
+def _cells(run: StudyRun, drop: Sequence[str] = ()) -> dict[tuple, list[dict[str, Any]]]:
+    """Return the ok rows per cell: one combination of table.md's row axes but ``drop``."""
+    keys = [k for k in _row_keys(run) if k not in drop]
+    out: dict[tuple, list[dict[str, Any]]] = {}
+    for r in run.rows:
+        if r["status"] == "ok":
+            out.setdefault(tuple((k, r[k]) for k in keys), []).append(r)
+    return out
+
+
+def _title(cell: tuple) -> str:
+    """Return a panel title: ``hilly-garden 15x15 m, medium budget, robots 3``."""
+    d = dict(cell)
+    parts = []
+    if "world" in d or "size" in d:
+        parts.append(" ".join(str(v) for v in (d.pop("world", ""), d.pop("size", None)) if v)
+                     + (" m" if "size" in dict(cell) else ""))
+    if "budget" in d:
+        parts.append(f"{d.pop('budget')} budget")
+    parts += [f"{k.rsplit('.', 1)[-1]} {v}" for k, v in d.items()]
+    return ", ".join(parts)
+
+
+def _series(method: str, x: np.ndarray, groups: list[list[float]] | np.ndarray) -> Series:
+    """Return the mean / std / n of each group of values (one group per x)."""
+    n = np.array([len(g) for g in groups])
+    mean = np.array([np.mean(g) if len(g) else np.nan for g in groups])
+    std = np.array([np.std(g, ddof=1) if len(g) > 1 else np.nan for g in groups])
+    return Series(method, np.asarray(x, dtype=float), mean, std, n)
+
+
+def energy_curve(folder: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return a trial's (team energy used / team budget, team coverage %), or None.
+
+    From metrics.jsonl, between the start (no energy used, the summary's initial coverage) and
+    the summary's final values, so the curve ends at the trial's results.csv coverage. x is
+    non-decreasing and may pass 1 by the last control step's overshoot of the budgets.
+    """
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+        text = (folder / "metrics.jsonl").read_text()
+        budget = float(sum(r["energy_budget"] for r in summary["robots"]))
+        end = (float(summary["team_energy_used"]), float(summary["team_coverage"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not budget > 0:
+        return None
+    xs, ys = [], []
+    if summary.get("initial_coverage") is not None:
+        xs.append(0.0)
+        ys.append(float(summary["initial_coverage"]))
+    for line in text.splitlines():
+        try:
+            m = json.loads(line)
+            xs.append(float(sum(m["energy_used"])))
+            ys.append(float(m["team_coverage"]))
+        except (ValueError, KeyError, TypeError):
+            continue
+    xs.append(end[0])
+    ys.append(end[1])
+    x = np.maximum.accumulate(np.asarray(xs)) / budget
+    keep = np.r_[np.diff(x) > 0, True]  # one point per x: the last (largest coverage)
+    return x[keep], np.asarray(ys)[keep]
+
+
+def energy_panels(run: StudyRun) -> list[Panel]:
+    """Return coverage_energy.png's numbers: per cell, coverage against budget share used.
+
+    Each trial's curve is interpolated on one x grid from 0 to the cell's largest final
+    share (at least 1) and holds its final coverage after it ends, so every trial counts at
+    every x and each line ends at its method's mean team coverage in table.md.
+    """
+    panels = []
+    for cell, rows in _cells(run).items():
+        curves: dict[str, list] = {}
+        for r in rows:
+            c = energy_curve(run.folder / r["trial"])
+            if c is not None:
+                curves.setdefault(r["predictor"], []).append(c)
+        if not curves:
+            continue
+        top = max(1.0, max(x[-1] for cs in curves.values() for x, _ in cs))
+        grid = np.linspace(0.0, top, FRACTION_POINTS)
+        series = []
+        for m in _methods(run):
+            if m in curves:
+                ys = np.stack([np.interp(grid, x, y) for x, y in curves[m]])
+                series.append(_series(m, grid, ys.T))
+        panels.append(Panel(_title(cell), series))
+    return panels
+
+
+def bar_panels(run: StudyRun) -> list[Panel]:
+    """Return budget_bars.png's numbers: per cell but budget, coverage per budget and method."""
+    budgets = list(dict.fromkeys(r["budget"] for r in run.rows if r["status"] == "ok"))
+    panels = []
+    for cell, rows in _cells(run, drop=("budget",)).items():
+        series = []
+        for m in _methods(run):
+            groups = [[float(r["team_coverage"]) for r in rows
+                       if r["predictor"] == m and r["budget"] == b] for b in budgets]
+            if any(groups):
+                series.append(_series(m, np.arange(len(budgets)), groups))
+        panels.append(Panel(_title(cell), series, ticks=budgets))
+    return panels
+
+
+def coverage_vs_panels(run: StudyRun, axis: str) -> list[Panel]:
+    """Return coverage_vs_<axis>.png's numbers: per cell but ``axis``, coverage per value."""
+    panels = []
+    for cell, rows in _cells(run, drop=(axis,)).items():
+        xs = sorted({float(r[axis]) for r in rows})
+        series = []
+        for m in _methods(run):
+            groups = [[float(r["team_coverage"]) for r in rows
+                       if r["predictor"] == m and float(r[axis]) == x] for x in xs]
+            if any(groups):
+                series.append(_series(m, np.asarray(xs), groups))
+        panels.append(Panel(_title(cell), series))
+    return panels
+
+
+def _figure(ncols: int, nrows: int = 1, w: float = 4.2, h: float = 3.2, sharey: bool = False):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(w * ncols, h * nrows), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharey=sharey)
     return fig, axes
+
+
+def _panel_axes(count: int, most: int = 3):
+    """Return (figure, one axes per panel) on a grid at most ``most`` panels wide."""
+    ncols = min(count, most)
+    nrows = -(-count // ncols)
+    fig, axes = _figure(ncols, nrows, w=5.0, h=3.8, sharey=True)
+    flat = list(axes.ravel())
+    for ax in flat[count:]:
+        ax.set_visible(False)
+    return fig, flat[:count]
 
 
 def _save(fig, path: Path) -> None:
@@ -239,100 +408,126 @@ def _save(fig, path: Path) -> None:
     write_bytes_atomic(path, buf.getvalue())
 
 
-def _panels(run: StudyRun) -> list[tuple[str, str]]:
-    return list(dict.fromkeys((r["world"], r["size"]) for r in run.rows if r["status"] == "ok"))
+def _n_label(n: np.ndarray) -> str:
+    """Return ``n=9``, or ``n=2-9`` where the trial count differs along the series."""
+    present = n[n > 0]
+    lo, hi = int(present.min()), int(present.max())
+    return f"n={lo}" if lo == hi else f"n={lo}-{hi}"
 
 
-def _energy_curve(folder: Path) -> tuple[np.ndarray, np.ndarray] | None:
-    """Return (team energy used, team coverage %) of a trial's metrics.jsonl, or None."""
-    try:
-        text = (folder / "metrics.jsonl").read_text()
-    except OSError:
+def _colors(run: StudyRun) -> dict[str, str]:
+    """Return one matplotlib colour per method, the same in every panel and figure."""
+    return {m: f"C{i % 10}" for i, m in enumerate(_methods(run))}
+
+
+def _whiskers(ax, x: np.ndarray, s: Series, color) -> None:
+    """Draw ± 1 std error bars with caps at the points with n >= 2 only."""
+    k = s.n >= 2
+    if k.any():
+        ax.errorbar(x[k], s.mean[k], yerr=s.std[k], fmt="none", ecolor=color, capsize=3,
+                    elinewidth=1)
+
+
+def coverage_energy_figure(run: StudyRun):
+    """Return the coverage_energy.png figure, or None when no trial has a curve."""
+    panels = energy_panels(run)
+    if not panels:
         return None
-    xs, ys = [], []
-    for line in text.splitlines():
-        try:
-            m = json.loads(line)
-            xs.append(float(sum(m["energy_used"])))
-            ys.append(float(m["team_coverage"]))
-        except (ValueError, KeyError, TypeError):
-            continue
-    if len(xs) < 2:
+    fig, axes = _panel_axes(len(panels))
+    colors = _colors(run)
+    for ax, p in zip(axes, panels, strict=True):
+        for s in p.series:
+            c = colors[s.method]
+            ax.plot(s.x, s.mean, color=c, label=f"{s.method} ({_n_label(s.n)})")
+            if (s.n >= 2).all():
+                ax.fill_between(s.x, s.mean - s.std, s.mean + s.std, color=c, alpha=0.12,
+                                linewidth=0)
+        ax.axvline(1.0, color="0.5", linestyle=":", linewidth=1)
+        ax.set_xlim(0.0, p.series[0].x[-1])
+        ax.set_title(p.title, fontsize=9)
+        ax.set_xlabel("team energy used / team budget")
+        ax.set_ylabel("team coverage (%)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(f"Mean over trials ({SPREAD});\na trial keeps its final coverage "
+                 "after it ends", fontsize=9)
+    return fig
+
+
+def budget_bars_figure(run: StudyRun):
+    """Return the budget_bars.png figure, or None when no trial is ok."""
+    panels = bar_panels(run)
+    if not panels:
         return None
-    return np.maximum.accumulate(np.asarray(xs)), np.asarray(ys)
+    fig, axes = _panel_axes(len(panels))
+    colors = _colors(run)
+    for ax, p in zip(axes, panels, strict=True):
+        width = 0.8 / max(len(p.series), 1)
+        for j, s in enumerate(p.series):
+            pos = s.x + (j - (len(p.series) - 1) / 2) * width
+            k = s.n > 0
+            ax.bar(pos[k], s.mean[k], width, color=colors[s.method], label=s.method)
+            _whiskers(ax, pos, s, "black")
+            for x, mean, std, n in zip(pos[k], s.mean[k], s.std[k], s.n[k], strict=True):
+                top = mean + (std if n >= 2 else 0.0)
+                ax.text(x, top, f"{n}", ha="center", va="bottom", fontsize=6)
+        ax.set_xticks(np.arange(len(p.ticks)), p.ticks)
+        ax.set_title(p.title, fontsize=9)
+        ax.set_xlabel("energy budget")
+        ax.set_ylabel("team coverage (%)")
+        ax.grid(alpha=0.3, axis="y")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 3),
+               fontsize=7, frameon=False)
+    fig.suptitle("Mean over trials, ± 1 std where n ≥ 2;\nthe number on each bar is n",
+                 fontsize=9)
+    return fig
 
 
-def plot_coverage_energy(run: StudyRun, path: Path) -> bool:
-    """Write team coverage against team energy used (Eq. 1), mean per method; False if empty.
+def coverage_vs_figure(run: StudyRun, axis: str):
+    """Return the coverage_vs_<axis>.png figure, or None when no trial is ok."""
+    panels = coverage_vs_panels(run, axis)
+    if not panels:
+        return None
+    from matplotlib.ticker import MaxNLocator
 
-    One panel per world and size; each trial's curve is interpolated onto a shared energy
-    axis and averaged over the trials that reached that energy.
-    """
-    panels, methods = _panels(run), _methods(run)
-    curves: dict[tuple, list] = {}
-    for r in run.rows:
-        if r["status"] == "ok":
-            c = _energy_curve(run.folder / r["trial"])
-            if c is not None:
-                curves.setdefault((r["world"], r["size"], r["predictor"]), []).append(c)
-    if not curves:
-        return False
-    fig, axes = _figure(len(panels))
-    for ax, (world, size) in zip(axes[0], panels, strict=True):
-        top = max((c[0][-1] for k, cs in curves.items() if k[:2] == (world, size) for c in cs),
-                  default=0.0)
-        grid = np.linspace(0.0, max(top, 1e-9), 80)
-        for m in methods:
-            cs = curves.get((world, size, m), [])
-            if not cs:
-                continue
-            ys = np.stack([np.where((grid >= x[0]) & (grid <= x[-1]), np.interp(grid, x, y), np.nan)
-                           for x, y in cs])
-            keep = np.isfinite(ys).any(axis=0)
-            with np.errstate(all="ignore"):
-                mean = np.nanmean(ys[:, keep], axis=0)
-            ax.plot(grid[keep], mean, label=f"{m} ({len(cs)})")
-        ax.set_title(f"{world} {size} m")
-        ax.set_xlabel("team energy used (Eq. 1)")
+    name = axis.rsplit(".", 1)[-1]
+    fig, axes = _panel_axes(len(panels))
+    colors = _colors(run)
+    for ax, p in zip(axes, panels, strict=True):
+        xs = p.series[0].x if p.series else np.array([])
+        for s in p.series:
+            c = colors[s.method]
+            ax.plot(s.x, s.mean, marker="o", color=c, label=f"{s.method} ({_n_label(s.n)})")
+            _whiskers(ax, s.x, s, c)
+        if len(xs) and np.all(xs == np.round(xs)):
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        else:
+            ax.set_xticks(xs, [f"{x:g}" for x in xs])
+        ax.set_title(p.title, fontsize=9)
+        ax.set_xlabel(name)
         ax.set_ylabel("team coverage (%)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    _save(fig, path)
-    return True
+    fig.suptitle(f"Team coverage against {name}: mean over trials, ± 1 std where n ≥ 2",
+                 fontsize=9)
+    return fig
 
 
-def _bars(ax, groups: list[str], methods: list[str], vals: dict[tuple[str, str], list]) -> None:
-    width = 0.8 / max(len(methods), 1)
-    x = np.arange(len(groups))
-    for j, m in enumerate(methods):
-        means = [np.mean(vals.get((g, m), [np.nan])) for g in groups]
-        errs = [np.std(vals[(g, m)], ddof=1) if len(vals.get((g, m), [])) > 1 else 0.0
-                for g in groups]
-        ax.bar(x + (j - (len(methods) - 1) / 2) * width, means, width, yerr=errs, label=m,
-               capsize=2)
-    ax.set_xticks(x, groups)
+def plot_coverage_energy(run: StudyRun, path: Path) -> bool:
+    """Write coverage_energy.png (see `energy_panels`); False if no trial has a curve."""
+    fig = coverage_energy_figure(run)
+    if fig is not None:
+        _save(fig, path)
+    return fig is not None
 
 
 def plot_budget_bars(run: StudyRun, path: Path) -> bool:
-    """Write bars of mean ± std team coverage per budget and method; False if nothing ran."""
-    panels, methods = _panels(run), _methods(run)
-    if not panels:
-        return False
-    budgets = list(dict.fromkeys(r["budget"] for r in run.rows))
-    fig, axes = _figure(len(panels))
-    for ax, (world, size) in zip(axes[0], panels, strict=True):
-        vals: dict[tuple[str, str], list] = {}
-        for r in run.rows:
-            if r["status"] == "ok" and (r["world"], r["size"]) == (world, size):
-                vals.setdefault((r["budget"], r["predictor"]), []).append(r["team_coverage"])
-        _bars(ax, budgets, methods, vals)
-        ax.set_title(f"{world} {size} m")
-        ax.set_xlabel("budget")
-        ax.set_ylabel("team coverage (%)")
-        ax.grid(alpha=0.3, axis="y")
-        ax.legend(fontsize=7)
-    _save(fig, path)
-    return True
+    """Write budget_bars.png (see `bar_panels`); False if no trial is ok."""
+    fig = budget_bars_figure(run)
+    if fig is not None:
+        _save(fig, path)
+    return fig is not None
 
 
 def numeric_axes(run: StudyRun) -> list[str]:
@@ -346,29 +541,217 @@ def numeric_axes(run: StudyRun) -> list[str]:
 
 
 def plot_coverage_vs(run: StudyRun, axis: str, path: Path) -> bool:
-    """Write mean ± std team coverage against a numeric grid axis, per method."""
-    methods = _methods(run)
-    vals: dict[tuple[float, str], list] = {}
-    for r in run.rows:
-        if r["status"] == "ok":
-            vals.setdefault((float(r[axis]), r["predictor"]), []).append(r["team_coverage"])
-    if not vals:
-        return False
-    xs = sorted({x for x, _ in vals})
-    fig, axes = _figure(1)
-    ax = axes[0][0]
-    for m in methods:
-        pts = [(x, vals[(x, m)]) for x in xs if (x, m) in vals]
-        if pts:
-            ax.errorbar([p[0] for p in pts], [np.mean(p[1]) for p in pts],
-                        yerr=[np.std(p[1], ddof=1) if len(p[1]) > 1 else 0.0 for p in pts],
-                        marker="o", capsize=3, label=m)
-    ax.set_xlabel(axis)
-    ax.set_ylabel("team coverage (%)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    _save(fig, path)
-    return True
+    """Write coverage_vs_<axis>.png (see `coverage_vs_panels`); False if no trial is ok."""
+    fig = coverage_vs_figure(run, axis)
+    if fig is not None:
+        _save(fig, path)
+    return fig is not None
+
+
+# -- map sequence (paper Figs. 12-13) --------------------------------------------------------
+
+MAP_KINDS = ("observed", "predicted", "confidence")
+"""The robot map images of a recording, below the ground truth in map_sequence.png."""
+UNOBSERVED_COLOR = "#d9c27e"
+TRAJECTORY_COLOR = "#7cfc00"
+
+
+@dataclass(frozen=True)
+class MapFrames:
+    """What map_sequence.png shows of one robot at a few times.
+
+    rows: ``ground truth`` and each recorded `MAP_KINDS` -> one float ``[H, W]`` image per
+    time (north-up, map values in [0, 1]: terrain ``0.6 z / z_max``, obstacle 1, or the
+    confidence), NaN where unobserved, None before the first image. positions: the robot's
+    ``(x, y)`` in metres per time (None without a metrics row); path: its driven ``[N, 2]``
+    up to each time. trajectories: bool ``[H, W]`` of received teammate trajectories per time.
+    extent: ``(x0, x1, y0, y1)`` metres of the map. z_max: the terrain's height range, m.
+    """
+
+    robot: str
+    times: np.ndarray
+    rows: dict[str, list[np.ndarray | None]]
+    positions: list[tuple[float, float] | None]
+    paths: list[np.ndarray]
+    trajectories: list[np.ndarray | None]
+    extent: tuple[float, float, float, float]
+    z_max: float
+
+
+def _static_image(rrd: Path, entity: str) -> np.ndarray | None:
+    """Return the uint8 image logged statically at ``entity`` of an .rrd, or None."""
+    from rerun.chunk import RrdReader
+
+    target = "/" + entity.strip("/")
+    for chunk in RrdReader(rrd).stream():
+        if chunk.entity_path != target or not chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        if "Image:buffer" not in batch.schema.names:
+            continue
+        for buf, fmt in zip(batch.column("Image:buffer").to_pylist(),
+                            batch.column("Image:format").to_pylist(), strict=True):
+            if buf and fmt:
+                h, w = int(fmt[0]["height"]), int(fmt[0]["width"])
+                return np.asarray(buf[0], dtype=np.uint8).reshape(h, w)
+    return None
+
+
+def _poses(folder: Path, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return (sim times, ``[N, 2]`` positions in m) of robot ``index`` from metrics.jsonl."""
+    ts, xy = [], []
+    try:
+        text = (folder / "metrics.jsonl").read_text()
+    except OSError:
+        return np.zeros(0), np.zeros((0, 2))
+    for line in text.splitlines():
+        try:
+            m = json.loads(line)
+            ts.append(float(m["sim_time"]))
+            xy.append([float(v) for v in m["poses"][index][:2]])
+        except (ValueError, KeyError, TypeError, IndexError):
+            continue
+    return np.asarray(ts), np.asarray(xy, dtype=float).reshape(-1, 2)
+
+
+def map_frames(folder: Path, robot: str = "robot0", frames: int = SEQUENCE_FRAMES) -> MapFrames:
+    """Return one robot's `MapFrames` from a recorded trial folder.
+
+    Maps come from recording.rrd (each time shows the image logged last at or before it),
+    positions from metrics.jsonl, the map extent and height range from config.json.
+    """
+    from testbed.app.recording import OBSERVED_FLOOR
+    from testbed.app.rrd import latest_at, read_image_series
+
+    rrd = folder / "recording.rrd"
+    series = {}
+    for kind in MAP_KINDS:
+        try:
+            series[kind] = read_image_series(rrd, f"robots/{robot}/{kind}", "sim_time")
+        except KeyError:
+            continue
+    if "observed" not in series:
+        raise KeyError(f"{rrd}: no robots/{robot}/observed images")
+    t_obs = series["observed"][0]
+    times = np.linspace(t_obs[0], t_obs[-1], min(frames, len(t_obs)))
+
+    def value(kind: str, img: np.ndarray | None) -> np.ndarray | None:
+        if img is None:
+            return None
+        v = img.astype(np.float32)
+        if kind == "observed":  # recording.observed_codes: 0 unobserved, else floor + span * v
+            return np.where(img > 0, (v - OBSERVED_FLOOR) / (255 - OBSERVED_FLOOR), np.nan)
+        return v / 255.0
+
+    rows: dict[str, list[np.ndarray | None]] = {}
+    truth = _static_image(rrd, "world/ground_truth")
+    if truth is not None:
+        rows["ground truth"] = [truth.astype(np.float32) / 255.0] * len(times)
+    for kind, (ts, imgs) in series.items():
+        rows[kind] = [value(kind, latest_at(ts, imgs, t)) for t in times]
+    try:
+        traj_ts, traj_imgs = read_image_series(rrd, f"robots/{robot}/trajectories", "sim_time")
+        trajectories = [None if (im := latest_at(traj_ts, traj_imgs, t)) is None else im > 0
+                        for t in times]
+    except KeyError:
+        trajectories = [None] * len(times)
+    pose_t, pose_xy = _poses(folder, int(robot.removeprefix("robot") or 0))
+    positions, paths = [], []
+    for t in times:
+        k = int(np.searchsorted(pose_t, t + 1e-9, side="right"))
+        paths.append(pose_xy[:k])
+        positions.append(tuple(pose_xy[k - 1]) if k else None)
+    cfg = json.loads((folder / "config.json").read_text()).get("terrain", {})
+    h, w = series["observed"][1][0].shape[:2]
+    res = float(cfg.get("resolution", 0.1))
+    return MapFrames(robot, times, rows, positions, paths, trajectories,
+                     (0.0, w * res, 0.0, h * res), float(cfg.get("z_max", 0.3)))
+
+
+def map_colormap():
+    """Return the map-value colormap: terrain in greys (0 to 0.6), then obstacle purples."""
+    from matplotlib.colors import LinearSegmentedColormap
+
+    from testbed.core.maps import TERRAIN_SCALE
+
+    cmap = LinearSegmentedColormap.from_list("fourcnet-map", [
+        (0.0, (0.08, 0.08, 0.08)),
+        (TERRAIN_SCALE, (0.9, 0.9, 0.9)),
+        (TERRAIN_SCALE + 0.01, (0.85, 0.65, 0.95)),
+        (1.0, (0.3, 0.0, 0.45)),
+    ]).with_extremes(bad=UNOBSERVED_COLOR)
+    return cmap
+
+
+def map_sequence_figure(frames: MapFrames, title: str = ""):
+    """Return the map_sequence.png figure: one row per map kind, one column per time."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from testbed.app.recording import robot_color
+    from testbed.core.maps import OBSTACLE_THRESHOLD, TERRAIN_SCALE
+
+    kinds = list(frames.rows)
+    fig, axes = _figure(len(frames.times), len(kinds), w=2.3, h=2.3)
+    cmap = map_colormap()
+    color = np.asarray(robot_color(int(frames.robot.removeprefix("robot") or 0))) / 255.0
+    for i, kind in enumerate(kinds):
+        for j, t in enumerate(frames.times):
+            ax = axes[i][j]
+            img = frames.rows[kind][j]
+            if img is not None:
+                ax.imshow(np.ma.masked_invalid(img), cmap="cividis" if kind == "confidence"
+                          else cmap, vmin=0.0, vmax=1.0, extent=frames.extent,
+                          interpolation="nearest")
+            traj = frames.trajectories[j]
+            if kind in ("observed", "predicted") and traj is not None and traj.any():
+                overlay = np.zeros((*traj.shape, 4))
+                overlay[traj] = (*_rgb(TRAJECTORY_COLOR), 1.0)
+                ax.imshow(overlay, extent=frames.extent, interpolation="nearest")
+            path = frames.paths[j]
+            if len(path) > 1:
+                ax.plot(path[:, 0], path[:, 1], color=color, linewidth=0.8)
+            if frames.positions[j] is not None:
+                ax.plot(*frames.positions[j], marker="o", markersize=6, color=color,
+                        markeredgecolor="white", markeredgewidth=1.0)
+            ax.set_xlim(frames.extent[:2])
+            ax.set_ylim(frames.extent[2:])
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if i == 0:
+                ax.set_title(f"t = {t:.0f} s", fontsize=9)
+            if j == 0:
+                ax.set_ylabel(kind)
+    map_rows = [axes[i][j] for i, k in enumerate(kinds) if k != "confidence"
+                for j in range(len(frames.times))]
+    z = frames.z_max
+    bar = fig.colorbar(ScalarMappable(Normalize(0.0, 1.0), cmap), ax=map_rows, shrink=0.9,
+                       ticks=[0.0, TERRAIN_SCALE / 2, TERRAIN_SCALE, OBSTACLE_THRESHOLD, 1.0])
+    bar.ax.set_yticklabels(["ground 0 m", f"{z / 2:g} m", f"{z:g} m",
+                            f"{OBSTACLE_THRESHOLD:g}: obstacle above", "obstacle"], fontsize=7)
+    bar.set_label("map value (terrain 0.6 z / z_max)", fontsize=7)
+    if "confidence" in kinds:
+        row = [axes[kinds.index("confidence")][j] for j in range(len(frames.times))]
+        cbar = fig.colorbar(ScalarMappable(Normalize(0.0, 1.0), "cividis"), ax=row, shrink=0.9,
+                            ticks=[0.0, 0.5, 1.0])
+        cbar.ax.set_yticklabels(["0 unsure", "0.5", "1 certain"], fontsize=7)
+        cbar.set_label("confidence", fontsize=7)
+    keys = [
+        Patch(color=UNOBSERVED_COLOR, label="unobserved"),
+        Patch(color=TRAJECTORY_COLOR, label="received trajectories"),
+        Line2D([], [], color=color, marker="o", markeredgecolor="white",
+               label=f"{frames.robot} (position, path)"),
+    ]
+    fig.legend(handles=keys, loc="outside lower center", ncol=3, fontsize=7, frameon=False)
+    fig.suptitle(title or frames.robot, fontsize=9)
+    return fig
+
+
+def _rgb(hex_color: str) -> tuple[float, float, float]:
+    h = hex_color.lstrip("#")
+    return tuple(int(h[k : k + 2], 16) / 255.0 for k in (0, 2, 4))  # type: ignore[return-value]
 
 
 def _recorded_trial(run: StudyRun) -> Path | None:
@@ -380,39 +763,8 @@ def _recorded_trial(run: StudyRun) -> Path | None:
 
 
 def plot_map_sequence(folder: Path, path: Path, robot: str = "robot0") -> None:
-    """Write one robot's observed map, prediction and confidence at a few times (Figs. 12-13).
-
-    Read from the trial's recording.rrd; each frame is the image shown at that time (a map is
-    logged only when it changed).
-    """
-    from testbed.app.rrd import latest_at, read_image_series
-
-    rrd = folder / "recording.rrd"
-    series = {}
-    for kind in ("observed", "predicted", "confidence"):
-        try:
-            series[kind] = read_image_series(rrd, f"robots/{robot}/{kind}", "sim_time")
-        except KeyError:
-            continue
-    if "observed" not in series:
-        raise KeyError(f"{rrd}: no robots/{robot}/observed images")
-    t_obs = series["observed"][0]
-    times = np.linspace(t_obs[0], t_obs[-1], min(SEQUENCE_FRAMES, len(t_obs)))
-    fig, axes = _figure(len(times), len(series), w=2.4, h=2.4)
-    for i, (kind, (ts, imgs)) in enumerate(series.items()):
-        for j, t in enumerate(times):
-            ax = axes[i][j]
-            img = latest_at(ts, imgs, t)
-            if img is not None:
-                ax.imshow(img, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if i == 0:
-                ax.set_title(f"t = {t:.0f} s", fontsize=9)
-            if j == 0:
-                ax.set_ylabel(kind)
-    fig.suptitle(f"{folder.name}, {robot}", fontsize=9)
-    _save(fig, path)
+    """Write one robot's ground truth, observed map, prediction and confidence over time."""
+    _save(map_sequence_figure(map_frames(folder, robot), f"{folder.name}, {robot}"), path)
 
 
 def write_figures(run: StudyRun) -> list[str]:
@@ -420,14 +772,20 @@ def write_figures(run: StudyRun) -> list[str]:
     notes = []
     d = run.folder
     if plot_coverage_energy(run, d / "coverage_energy.png"):
-        notes.append("`coverage_energy.png`: team coverage against team energy used, per "
-                     "method (mean over trials), one panel per world and size.")
+        notes.append("`coverage_energy.png`: team coverage against the share of the team's "
+                     "energy budget used, one panel per row of the table above; per method "
+                     "the mean over trials (n in the legend) with ± 1 std shaded. A trial "
+                     "keeps its final coverage after it ends, so each line ends at the "
+                     "table's mean.")
     if plot_budget_bars(run, d / "budget_bars.png"):
-        notes.append("`budget_bars.png`: mean ± std team coverage per budget and method.")
+        notes.append("`budget_bars.png`: mean team coverage per budget and method, one "
+                     "panel per world and size (and other grid axes); ± 1 std where n ≥ 2, "
+                     "n on each bar.")
     for axis in numeric_axes(run):
         name = f"coverage_vs_{axis.rsplit('.', 1)[-1]}.png"
         if plot_coverage_vs(run, axis, d / name):
-            notes.append(f"`{name}`: mean ± std team coverage against {axis}, per method.")
+            notes.append(f"`{name}`: mean team coverage against {axis} per method, one panel "
+                         "per value of the other axes; ± 1 std where n ≥ 2, n in the legend.")
     trial = _recorded_trial(run)
     if trial is None:
         notes.append("Map / prediction / confidence sequence (Figs. 12-13) skipped: no trial "
@@ -435,8 +793,9 @@ def write_figures(run: StudyRun) -> list[str]:
                      "one trial with `fourcnet run`).")
     else:
         plot_map_sequence(trial, d / "map_sequence.png")
-        notes.append(f"`map_sequence.png`: observed map, prediction and confidence of "
-                     f"robot0 over time in `{trial.name}`.")
+        notes.append(f"`map_sequence.png`: ground truth, observed map, prediction and "
+                     f"confidence of robot0 over time in `{trial.name}`, with its position, "
+                     "path and received trajectories.")
     return notes
 
 
