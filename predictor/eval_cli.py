@@ -185,7 +185,7 @@ def run_eval_cmd(ns: EvalArgs) -> int:
     )
     (out / "table.md").write_text(header + table + "\n" + table_near + "\n" + table_map)
     (out / "stats.json").write_text(json.dumps(sig, indent=2) + "\n")
-    _figure(methods, batch_fn, conds, ns.figure_samples, out / "figure.png", csps, truth)
+    _figure(methods, batch_fn, conds, ns.figure_samples, out / "figure.png", ds.global_indices[:n])
     print(table)
     print(f"wrote {out / 'table.md'}, {out / 'samples.csv'}, {out / 'figure.png'}")
     return 0
@@ -224,20 +224,8 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x.astype(np.float32) / 255.0 if x.dtype == np.uint8 else x.astype(np.float32)
 
 
-def _figure(methods, batch_fn, conds, k: int, path: Path, csps, truth) -> None:
-    multi = [ix for label, ix, c in conds if c == len(csps) - 1]
-    pool = multi[0] if multi else conds[0][1]
-    idx = pool[np.linspace(0, len(pool) - 1, min(k, len(pool))).astype(int)]
-    t, obs, m, tr = batch_fn(idx, len(csps) - 1 if multi else -1)
-    preds = {name: meth.predict(obs, m, tr).image for name, meth in methods.items()}
-    samples = [
-        {
-            "observed": obs[i],
-            "mask": m[i],
-            "trajectories": tr[i],
-            "truth": t[i],
-            **{name: p[i] for name, p in preds.items()},
-        }
-        for i in range(len(idx))
-    ]
-    evaluate.figure_grid(samples, list(methods), path)
+def _figure(methods, batch_fn, conds, k: int, path: Path, sample_ids: np.ndarray) -> None:
+    """Write figure.png: ``k`` samples spread over the conditions, each labelled with its
+    sample id, condition, observed share and every method's MSE / OIOU."""
+    rows = evaluate.figure_rows(methods, batch_fn, conds, sample_ids, k)
+    evaluate.figure_grid(rows, list(methods), path)

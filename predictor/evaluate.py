@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from predictor import metrics
@@ -201,46 +200,204 @@ def markdown_table(res: EvalResult, sig: dict[str, Any], region: str = "unobserv
     return "\n".join(lines) + "\n"
 
 
-def figure_grid(
-    samples: list[dict[str, np.ndarray]], methods: list[str], path: Path, scale: int = 3
-) -> None:
-    """Write a PNG grid like Fig. 7: input (trajectories in red), each method, ground truth.
+# -- figure.png (the paper's Fig. 7 layout) --------------------------------------------------
 
-    Each sample dict holds ``observed``, ``mask``, ``trajectories``, ``truth`` and one entry
-    per method name with its predicted image (all ``[H, W]``, row 0 = south; drawn north-up).
+UNOBSERVED_COLOR = "#d9c27e"
+"""Colour of unobserved cells in map figures (the input column here, observed maps in the
+study's map_sequence.png)."""
+TRAJECTORY_COLOR = "#7cfc00"
+"""Colour of received trajectory cells drawn over a map."""
+
+
+def map_colormap():
+    """Return the map-image colormap: terrain in greys (0 to 0.6 = z_max), obstacles purple.
+
+    Values above ``TERRAIN_SCALE`` are no terrain height, so they leave the grey ramp: a light
+    patch of ground cannot be mistaken for a predicted obstacle. NaN draws as unobserved.
     """
+    from matplotlib.colors import LinearSegmentedColormap
+
+    from testbed.core.maps import TERRAIN_SCALE
+
+    return LinearSegmentedColormap.from_list("fourcnet-map", [
+        (0.0, (0.08, 0.08, 0.08)),
+        (TERRAIN_SCALE, (0.9, 0.9, 0.9)),
+        (TERRAIN_SCALE + 0.01, (0.85, 0.65, 0.95)),
+        (1.0, (0.3, 0.0, 0.45)),
+    ]).with_extremes(bad=UNOBSERVED_COLOR)
+
+
+def map_key(fig, cmap, axes: list, z_max: float | None = None):
+    """Draw the map colormap's colorbar beside ``axes``: ground heights, threshold, obstacle."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    from testbed.core.maps import OBSTACLE_THRESHOLD, TERRAIN_SCALE
+
+    bar = fig.colorbar(ScalarMappable(Normalize(0.0, 1.0), cmap), ax=axes, shrink=0.9,
+                       ticks=[0.0, TERRAIN_SCALE / 2, TERRAIN_SCALE, OBSTACLE_THRESHOLD, 1.0])
+    mid, top = ((f"{z_max / 2:g} m", f"{z_max:g} m") if z_max is not None
+                else ("ground z_max / 2", "ground z_max"))
+    bar.ax.set_yticklabels(["ground 0 m", mid, top, f"{OBSTACLE_THRESHOLD:g}: obstacle above",
+                            "obstacle"], fontsize=7)
+    bar.set_label(f"map value (terrain {TERRAIN_SCALE:g} z / z_max)", fontsize=7)
+    return bar
+
+
+def confidence_key(fig, axes: list):
+    """Draw the confidence colorbar (cividis, 0 = unsure, 1 = certain) beside ``axes``."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    bar = fig.colorbar(ScalarMappable(Normalize(0.0, 1.0), "cividis"), ax=axes, shrink=0.9,
+                       ticks=[0.0, 0.5, 1.0])
+    bar.ax.set_yticklabels(["0 unsure", "0.5", "1 certain"], fontsize=7)
+    bar.set_label("confidence", fontsize=7)
+    return bar
+
+
+@dataclass(frozen=True)
+class FigureRow:
+    """One row of figure.png: one sample under one condition, and every method's answer.
+
+    Images are ``[H, W]`` with row 0 = south (drawn north-up). scores: per method, its MSE
+    (x255 scale) and OIOU over the sample's unobserved cells; confidence: per method that has
+    one.
+    """
+
+    sample: int
+    condition: str
+    observed: np.ndarray
+    mask: np.ndarray
+    trajectories: np.ndarray
+    truth: np.ndarray
+    predictions: dict[str, np.ndarray]
+    confidence: dict[str, np.ndarray]
+    scores: dict[str, dict[str, float]]
+
+    @property
+    def observed_share(self) -> float:
+        """Return the share of observed cells, in [0, 1]."""
+        return float(np.asarray(self.mask, bool).mean())
+
+    @property
+    def label(self) -> str:
+        """Return the row's label: sample id, condition and observed share."""
+        return (f"sample {self.sample}\n{self.condition}\n"
+                f"{100 * self.observed_share:.0f}% observed")
+
+
+def figure_rows(
+    methods: dict[str, Predictor],
+    batch_fn,
+    conds: list[tuple[str, np.ndarray, int]],
+    sample_ids: np.ndarray,
+    k: int,
+) -> list[FigureRow]:
+    """Return ``k`` figure rows spread over the conditions (in order), samples evenly spaced.
+
+    ``batch_fn`` and ``conds`` are `run_eval`'s and `conditions`' (``sample_ids`` maps a
+    position in the split to its dataset id). Each condition gets ``k // len(conds)`` rows,
+    the first ones one more, while samples last.
+    """
+    share = [k // len(conds) + (i < k % len(conds)) for i in range(len(conds))]
     rows = []
-    for s in samples:
+    for (label, pool, c), count in zip(conds, share, strict=True):
+        if count == 0:
+            continue
+        idx = pool[np.linspace(0, len(pool) - 1, min(count, len(pool))).astype(int)]
+        truth, obs, mask, traj = batch_fn(idx, c)
+        preds = {name: m.predict(obs, mask, traj) for name, m in methods.items()}
+        for j, i in enumerate(idx):
+            scores = {}
+            for name, p in preds.items():
+                v = metrics.evaluate(p.image[j][None], truth[j], mask[j], None, p.threshold,
+                                     fsim_metric=False)
+                scores[name] = {"mse": float(v["mse_unobserved"][0]),
+                                "oiou": float(v["oiou_unobserved"][0])}
+            rows.append(FigureRow(
+                int(sample_ids[i]), label, obs[j], mask[j], traj[j], truth[j],
+                {name: p.image[j] for name, p in preds.items()},
+                {name: p.confidence[j] for name, p in preds.items() if p.confidence is not None},
+                scores,
+            ))
+    return rows
 
-        def gray(img: np.ndarray) -> np.ndarray:
-            g = np.clip(np.flipud(img) * 255, 0, 255).astype(np.uint8)
-            return cv2.cvtColor(g, cv2.COLOR_GRAY2BGR)
 
-        inp = gray(np.where(s["mask"], s["observed"], 0.0))
-        red = np.flipud(s["trajectories"] > 0.5)
-        inp[red] = (0, 0, 255)
-        tiles = [inp] + [gray(s[m]) for m in methods] + [gray(s["truth"])]
-        pad = [
-            cv2.copyMakeBorder(t, 2, 2, 2, 2, cv2.BORDER_CONSTANT, value=(255, 255, 255))
-            for t in tiles
-        ]
-        rows.append(np.hstack(pad))
-    grid = np.vstack(rows)
-    grid = cv2.resize(grid, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
-    header = np.full((24, grid.shape[1], 3), 255, np.uint8)
-    labels = ["input", *methods, "ground truth"]
-    width = grid.shape[1] / len(labels)
-    for i, lab in enumerate(labels):
-        cv2.putText(
-            header,
-            lab,
-            (int(i * width) + 4, 17),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.45,
-            (0, 0, 0),
-            1,
-            cv2.LINE_AA,
-        )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), np.vstack([header, grid])):
-        raise OSError(f"could not write figure {path}")
+def figure_columns(rows: list[FigureRow], methods: list[str]) -> list[tuple[str, str]]:
+    """Return figure.png's columns as ``(kind, method)``: input, each method's prediction
+    (and its confidence where it has one), ground truth."""
+    cols = [("input", "")]
+    for m in methods:
+        cols.append(("prediction", m))
+        if any(m in r.confidence for r in rows):
+            cols.append(("confidence", m))
+    return [*cols, ("truth", "")]
+
+
+def figure_grid(rows: list[FigureRow], methods: list[str], path: Path) -> None:
+    """Write figure.png: one row per `FigureRow`, the columns of `figure_columns`.
+
+    The input column is the observed map (unobserved cells in `UNOBSERVED_COLOR`) with the
+    received trajectories; under each prediction its MSE and OIOU on the unobserved cells.
+    """
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import to_rgba
+    from matplotlib.figure import Figure
+
+    from testbed.core.runio import write_bytes_atomic
+
+    cols = figure_columns(rows, methods)
+    fig = Figure(figsize=(1.9 * len(cols) + 1.6, 2.1 * len(rows) + 0.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(rows), len(cols), squeeze=False)
+    cmap = map_colormap()
+    for i, r in enumerate(rows):
+        for j, (kind, m) in enumerate(cols):
+            ax = axes[i][j]
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if kind == "input":
+                img = np.where(r.mask, r.observed, np.nan)
+            elif kind == "prediction":
+                img = r.predictions[m]
+            elif kind == "confidence":
+                img = r.confidence.get(m)
+            else:
+                img = r.truth
+            if img is None:
+                ax.set_axis_off()
+                continue
+            conf = kind == "confidence"
+            ax.imshow(np.flipud(np.ma.masked_invalid(np.asarray(img, float))),
+                      cmap="cividis" if conf else cmap, vmin=0.0, vmax=1.0,
+                      interpolation="nearest")
+            if kind == "input" and np.any(r.trajectories > 0.5):
+                overlay = np.zeros((*r.trajectories.shape, 4))
+                overlay[r.trajectories > 0.5] = to_rgba(TRAJECTORY_COLOR)
+                ax.imshow(np.flipud(overlay), interpolation="nearest")
+            if kind == "prediction":
+                s = r.scores[m]
+                ax.set_xlabel(f"MSE {s['mse']:.0f} · OIOU {s['oiou']:.2f}", fontsize=7)
+            if i == 0:
+                ax.set_title(m if kind == "prediction" else f"{m} confidence" if conf
+                             else "input" if kind == "input" else "ground truth", fontsize=8)
+            if j == 0:
+                ax.set_ylabel(r.label, fontsize=7)
+    map_axes = [axes[i][j] for i in range(len(rows)) for j, (kind, _) in enumerate(cols)
+                if kind != "confidence"]
+    map_key(fig, cmap, map_axes)
+    conf_axes = [axes[i][j] for i in range(len(rows)) for j, (kind, _) in enumerate(cols)
+                 if kind == "confidence"]
+    if conf_axes:
+        confidence_key(fig, conf_axes)
+    fig.suptitle("Input (trajectories in green), predictions with MSE (x255) and OIOU over "
+                 "the unobserved cells, confidence, ground truth", fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    try:
+        write_bytes_atomic(path, buf.getvalue())
+    except OSError as exc:
+        raise OSError(f"could not write figure {path}: {exc}") from exc

@@ -220,3 +220,56 @@ def test_map_sequence_shows_truth_maps_confidence_position_and_a_key(tmp_path):
     assert legend == ["unobserved", "received trajectories", "robot0 (position, path)"]
     report.plot_map_sequence(folder, tmp_path / "seq.png")
     assert (tmp_path / "seq.png").read_bytes()[:8] == PNG
+
+
+class _Flat:
+    """A predictor filling unobserved cells with one value, optionally with a confidence."""
+
+    def __init__(self, value: float, confident: bool) -> None:
+        self.value, self.confident = value, confident
+
+    def predict(self, observed, mask, trajectories):
+        from predictor.base import Prediction
+
+        image = np.where(mask, observed, self.value).astype(np.float32)
+        return Prediction(image, mask.astype(np.float32) if self.confident else None)
+
+
+def test_eval_figure_rows_carry_condition_metrics_and_confidence(tmp_path):
+    from predictor import evaluate, metrics
+
+    rng = np.random.default_rng(0)
+    truth = rng.uniform(0, 0.6, (8, 16, 16)).astype(np.float32)
+    truth[:, 10:, 10:] = 1.0
+    mask = np.zeros(truth.shape, bool)
+    for i in range(8):
+        mask[i, :, : 2 + i] = True
+    n_robots = np.array([0, 0, 0, 0, 2, 3, 4, 5])
+
+    def batch_fn(idx, k):
+        traj = np.zeros((len(idx), 16, 16), np.float32)
+        if k >= 0:
+            traj[:, 8, : 4 * (k + 1)] = 1.0
+        return truth[idx], np.where(mask[idx], truth[idx], 0.0), mask[idx], traj
+
+    conds = evaluate.conditions(n_robots, (0.5, 1.0))
+    methods = {"flat": _Flat(0.3, False), "sure": _Flat(0.9, True)}
+    ids = np.arange(100, 108)
+    rows = evaluate.figure_rows(methods, batch_fn, conds, ids, 5)
+    assert [r.condition for r in rows] == ["1 robot", "1 robot",
+                                           "2-6 robots, CSP 50%", "2-6 robots, CSP 50%",
+                                           "2-6 robots, CSP 100%"]
+    assert [r.sample for r in rows] == [100, 103, 104, 107, 104]
+    first = rows[0]
+    assert first.label == "sample 100\n1 robot\n12% observed"  # 2 of 16 columns
+    expect = metrics.evaluate(np.where(mask[0], truth[0], 0.3)[None], truth[0], mask[0],
+                              fsim_metric=False)
+    assert first.scores["flat"]["mse"] == pytest.approx(expect["mse_unobserved"][0])
+    assert first.scores["flat"]["oiou"] == pytest.approx(expect["oiou_unobserved"][0])
+    assert list(first.confidence) == ["sure"]
+    assert rows[4].trajectories.sum() == 8  # CSP 100 %: the second trajectory image
+    assert evaluate.figure_columns(rows, list(methods)) == [
+        ("input", ""), ("prediction", "flat"), ("prediction", "sure"), ("confidence", "sure"),
+        ("truth", "")]
+    evaluate.figure_grid(rows, list(methods), tmp_path / "figure.png")
+    assert (tmp_path / "figure.png").read_bytes()[:8] == PNG

@@ -552,8 +552,6 @@ def plot_coverage_vs(run: StudyRun, axis: str, path: Path) -> bool:
 
 MAP_KINDS = ("observed", "predicted", "confidence")
 """The robot map images of a recording, below the ground truth in map_sequence.png."""
-UNOBSERVED_COLOR = "#d9c27e"
-TRAJECTORY_COLOR = "#7cfc00"
 
 
 @dataclass(frozen=True)
@@ -668,30 +666,20 @@ def map_frames(folder: Path, robot: str = "robot0", frames: int = SEQUENCE_FRAME
                      (0.0, w * res, 0.0, h * res), float(cfg.get("z_max", 0.3)))
 
 
-def map_colormap():
-    """Return the map-value colormap: terrain in greys (0 to 0.6), then obstacle purples."""
-    from matplotlib.colors import LinearSegmentedColormap
-
-    from testbed.core.maps import TERRAIN_SCALE
-
-    cmap = LinearSegmentedColormap.from_list("fourcnet-map", [
-        (0.0, (0.08, 0.08, 0.08)),
-        (TERRAIN_SCALE, (0.9, 0.9, 0.9)),
-        (TERRAIN_SCALE + 0.01, (0.85, 0.65, 0.95)),
-        (1.0, (0.3, 0.0, 0.45)),
-    ]).with_extremes(bad=UNOBSERVED_COLOR)
-    return cmap
-
-
 def map_sequence_figure(frames: MapFrames, title: str = ""):
     """Return the map_sequence.png figure: one row per map kind, one column per time."""
-    from matplotlib.cm import ScalarMappable
-    from matplotlib.colors import Normalize
+    from matplotlib.colors import to_rgba
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
+    from predictor.evaluate import (
+        TRAJECTORY_COLOR,
+        UNOBSERVED_COLOR,
+        confidence_key,
+        map_colormap,
+        map_key,
+    )
     from testbed.app.recording import robot_color
-    from testbed.core.maps import OBSTACLE_THRESHOLD, TERRAIN_SCALE
 
     kinds = list(frames.rows)
     fig, axes = _figure(len(frames.times), len(kinds), w=2.3, h=2.3)
@@ -708,7 +696,7 @@ def map_sequence_figure(frames: MapFrames, title: str = ""):
             traj = frames.trajectories[j]
             if kind in ("observed", "predicted") and traj is not None and traj.any():
                 overlay = np.zeros((*traj.shape, 4))
-                overlay[traj] = (*_rgb(TRAJECTORY_COLOR), 1.0)
+                overlay[traj] = to_rgba(TRAJECTORY_COLOR)
                 ax.imshow(overlay, extent=frames.extent, interpolation="nearest")
             path = frames.paths[j]
             if len(path) > 1:
@@ -724,20 +712,11 @@ def map_sequence_figure(frames: MapFrames, title: str = ""):
                 ax.set_title(f"t = {t:.0f} s", fontsize=9)
             if j == 0:
                 ax.set_ylabel(kind)
-    map_rows = [axes[i][j] for i, k in enumerate(kinds) if k != "confidence"
-                for j in range(len(frames.times))]
-    z = frames.z_max
-    bar = fig.colorbar(ScalarMappable(Normalize(0.0, 1.0), cmap), ax=map_rows, shrink=0.9,
-                       ticks=[0.0, TERRAIN_SCALE / 2, TERRAIN_SCALE, OBSTACLE_THRESHOLD, 1.0])
-    bar.ax.set_yticklabels(["ground 0 m", f"{z / 2:g} m", f"{z:g} m",
-                            f"{OBSTACLE_THRESHOLD:g}: obstacle above", "obstacle"], fontsize=7)
-    bar.set_label("map value (terrain 0.6 z / z_max)", fontsize=7)
+    columns = range(len(frames.times))
+    map_key(fig, cmap, [axes[i][j] for i, k in enumerate(kinds) if k != "confidence"
+                        for j in columns], frames.z_max)
     if "confidence" in kinds:
-        row = [axes[kinds.index("confidence")][j] for j in range(len(frames.times))]
-        cbar = fig.colorbar(ScalarMappable(Normalize(0.0, 1.0), "cividis"), ax=row, shrink=0.9,
-                            ticks=[0.0, 0.5, 1.0])
-        cbar.ax.set_yticklabels(["0 unsure", "0.5", "1 certain"], fontsize=7)
-        cbar.set_label("confidence", fontsize=7)
+        confidence_key(fig, [axes[kinds.index("confidence")][j] for j in columns])
     keys = [
         Patch(color=UNOBSERVED_COLOR, label="unobserved"),
         Patch(color=TRAJECTORY_COLOR, label="received trajectories"),
@@ -747,11 +726,6 @@ def map_sequence_figure(frames: MapFrames, title: str = ""):
     fig.legend(handles=keys, loc="outside lower center", ncol=3, fontsize=7, frameon=False)
     fig.suptitle(title or frames.robot, fontsize=9)
     return fig
-
-
-def _rgb(hex_color: str) -> tuple[float, float, float]:
-    h = hex_color.lstrip("#")
-    return tuple(int(h[k : k + 2], 16) / 255.0 for k in (0, 2, 4))  # type: ignore[return-value]
 
 
 def _recorded_trial(run: StudyRun) -> Path | None:
