@@ -58,6 +58,8 @@ COMMANDS: tuple[Command, ...] = (
             "testbed.app.catalog_cli:main_planners"),
     Command("compare", "check that two studies' results.csv agree trial by trial",
             "testbed.app.catalog_cli:main_compare"),
+    Command("world", "import survey data (point cloud, GeoTIFF DEM, ROS map) as a world file",
+            "testbed.app.world_cli:main"),
 )  # fmt: skip
 
 

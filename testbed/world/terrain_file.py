@@ -6,7 +6,11 @@ Two formats (`TerrainConfig.file`):
   `GridMap`), ``obstacles`` (bool, same shape) and ``resolution`` (metres per cell, scalar);
 - a grayscale 8- or 16-bit heights ``.png`` (0 = 0 m, full white = z_max; the top image row
   is the north edge) beside ``<stem>_obstacles.png`` (nonzero = obstacle), at the config's
-  resolution.
+  resolution;
+- survey data read by `testbed.world.survey` with its default rules: a point cloud
+  (``.ply``, ``.las``, ``.laz``) rasterised at the config's resolution, a GeoTIFF elevation
+  model (``.tif``) or a ROS map_server ``.yaml`` at their own cell size (``fourcnet world
+  import`` writes any of them as an ``.npz`` with its options and a preview).
 
 The mask becomes convex pieces, greedy maximal axis-aligned rectangles of whole cells, so
 that `testbed.world.obstacles.rasterize` of the pieces is exactly the mask and the MuJoCo prisms
@@ -24,6 +28,8 @@ from scipy import ndimage
 
 from testbed.core.config import ConfigError
 from testbed.world.obstacles import Obstacle
+from testbed.world.survey import CLOUD_SUFFIXES
+from testbed.world.survey import SUFFIXES as SURVEY_SUFFIXES
 
 SIZE_RANGE = (2.0, 500.0)  # m, allowed world extent per axis (TerrainConfig.size)
 RESOLUTION_RANGE = (0.01, 1.0)  # m per cell (TerrainConfig.resolution)
@@ -62,7 +68,8 @@ def _fail(path: Path, problem: str) -> ConfigError:
 
 
 def load_terrain_file(path: str | Path, resolution: float, z_max: float) -> TerrainFile:
-    """Return the checked world of ``path``; ``resolution`` (m) is used for PNGs only."""
+    """Return the checked world of ``path``; ``resolution`` (m) is used for PNGs and point
+    clouds only."""
     path = Path(path)
     if not path.is_file():
         raise _fail(path, "no such file")
@@ -71,11 +78,14 @@ def load_terrain_file(path: str | Path, resolution: float, z_max: float) -> Terr
         heights, obstacles, resolution = _read_npz(path)
     elif suffix == ".png":
         heights, obstacles = _read_png_pair(path, z_max)
+    elif suffix in SURVEY_SUFFIXES:
+        heights, obstacles, resolution = _read_survey(path, resolution, z_max)
     else:
         raise _fail(
             path,
-            f"unknown format {path.suffix!r}; use .npz ({NPZ_HELP}) or a grayscale heights .png "
-            "beside <stem>_obstacles.png",
+            f"unknown format {path.suffix!r}; use .npz ({NPZ_HELP}), a grayscale heights .png "
+            "beside <stem>_obstacles.png, or survey data (.ply, .las, .laz, .tif, a ROS map "
+            ".yaml; see fourcnet world import)",
         )
     if heights.shape != obstacles.shape:
         raise _fail(
@@ -141,6 +151,20 @@ def _read_npz(path: Path) -> tuple[np.ndarray, np.ndarray, float]:
             path, f"resolution = {value!r} m per cell; it must be positive, in [{lo}, {hi}]"
         )
     return heights.astype(np.float64), obstacles, value
+
+
+def _read_survey(
+    path: Path, resolution: float, z_max: float
+) -> tuple[np.ndarray, np.ndarray, float]:
+    from testbed.world.survey import SurveyOptions, read_site
+
+    cloud = path.suffix.lower() in CLOUD_SUFFIXES
+    opts = SurveyOptions(resolution=resolution if cloud else None, z_max=z_max)
+    try:
+        site = read_site(path, opts)
+    except ConfigError as exc:  # "<path>: <problem>", named as this module names files
+        raise ConfigError(f"TerrainConfig.file {exc}") from None
+    return site.heights.astype(np.float64), site.obstacles, site.resolution
 
 
 def _read_gray_png(path: Path, what: str) -> np.ndarray:
