@@ -272,10 +272,9 @@ def _cells(run: StudyRun, drop: Sequence[str] = ()) -> dict[tuple, list[dict[str
 def _title(cell: tuple) -> str:
     """Return a panel title: ``hilly-garden 15x15 m, medium budget, robots 3``."""
     d = dict(cell)
-    parts = []
-    if "world" in d or "size" in d:
-        parts.append(" ".join(str(v) for v in (d.pop("world", ""), d.pop("size", None)) if v)
-                     + (" m" if "size" in dict(cell) else ""))
+    place = [str(d.pop("world"))] if "world" in d else []
+    place += [f"{d.pop('size')} m"] if "size" in d else []
+    parts = [" ".join(place)] if place else []
     if "budget" in d:
         parts.append(f"{d.pop('budget')} budget")
     parts += [f"{k.rsplit('.', 1)[-1]} {v}" for k, v in d.items()]
