@@ -4,7 +4,8 @@ A cell's surface is the `SurveyOptions.percentile` (low) percentile of its point
 `testbed.world.survey.ground.classify` turns into ground and standing-apart obstacles. On
 top of that a cell is an obstacle when more than `SurveyOptions.obstacle_share` of its
 points between the ground and ``overhead`` stand higher than ``max_step`` above the ground:
-a bush, a wall or a post in a cell whose low points are still ground. Points higher than
+a bush, a wall or a post in a cell whose low points are still ground; the ground under such
+cells is filled from the ground around them. Points higher than
 ``overhead`` above the ground (canopy, ceilings) are left out of that share.
 
 LAS points classed as noise (ASPRS classes 7 and 18) are dropped; a LAZ file needs the
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from testbed.world.survey.ground import classify, make_site
+from testbed.world.survey.ground import classify, inpaint, make_site
 from testbed.world.survey.site import CLOUD_RESOLUTION, Site, SurveyOptions, fail
 
 LAS_NOISE_CLASSES = (7, 18)  # ASPRS: low noise, high noise
@@ -132,7 +133,10 @@ def cloud_site(path: Path, opts: SurveyOptions) -> Site:
     n_standing = np.bincount(cell, weights=standing, minlength=n_cells)
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.where(n_counted > 0, n_standing / n_counted, 0.0)
-    obstacles = ground.obstacles | (share > opts.obstacle_share).reshape(rows, cols)
+    standing_cells = (share > opts.obstacle_share).reshape(rows, cols)
+    obstacles = ground.obstacles | standing_cells
+    # The ground under those cells is filled from the ground around them, as under tops.
+    heights = inpaint(ground.heights, ground.ground & ~standing_cells)
     notes = [
         f"{len(raw)} points read, {int(inside.sum())} inside the site, "
         f"{int(np.isfinite(surface).sum())} of {n_cells} cells surveyed",
@@ -142,7 +146,7 @@ def cloud_site(path: Path, opts: SurveyOptions) -> Site:
     ]
     yaw = 0.0 if opts.frame is None else math.radians(opts.frame[2])
     corner = _corner(opts.frame, x0, y0, yaw)
-    return make_site(path, ground.heights, obstacles, res, corner, opts, notes)
+    return make_site(path, heights, obstacles, res, corner, opts, notes)
 
 
 def _corner(

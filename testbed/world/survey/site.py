@@ -167,12 +167,12 @@ def check_site(site: Site, robots: int, z_max: float = Z_MAX) -> None:
     from testbed.core.maps import GridMap
     from testbed.world.jackal import BODY_RADIUS
     from testbed.world.starts import MIN_SEPARATION, free_start_cells
-    from testbed.world.terrain_file import RESOLUTION_RANGE, SIZE_RANGE
+    from testbed.world.terrain_file import HEIGHT_TOLERANCE, RESOLUTION_RANGE, SIZE_RANGE
 
     path = site.source
     check_range("world import", "robots", robots, 1, None, integer=True)
     relief = float(site.heights.max())
-    if relief > z_max + 1e-6:
+    if relief > z_max + HEIGHT_TOLERANCE:  # within it, loading clips to z_max
         raise fail(
             path,
             f"ground relief {relief:.3f} m exceeds z_max {z_max:g} m; pass --z-max "
@@ -223,8 +223,8 @@ def _spread(xy: np.ndarray, n: int, separation: float) -> int:
 
 
 def write_site(site: Site, out: str | Path) -> tuple[Path, Path]:
-    """Write ``out`` (.npz: heights, obstacles, resolution, origin, source) and a preview
-    ``<stem>_preview.png`` beside it; return both paths."""
+    """Write ``out`` (.npz: heights, obstacles, resolution, origin, the source's file name)
+    and a preview ``<stem>_preview.png`` beside it; return both paths."""
     out = Path(out)
     if out.suffix.lower() != ".npz":
         raise ConfigError(f"--out {out}: the world file must end in .npz")
@@ -236,7 +236,7 @@ def write_site(site: Site, out: str | Path) -> tuple[Path, Path]:
             obstacles=site.obstacles.astype(bool),
             resolution=np.float64(site.resolution),
             origin=np.asarray(site.origin, np.float64),
-            source=np.array(str(site.source)),
+            source=np.array(site.source.name),
         )
     preview = out.with_name(f"{out.stem}_preview.png")
     import cv2  # preview only
