@@ -341,8 +341,8 @@ def test_sites_that_cannot_hold_the_team_are_refused(surveyed, tmp_path, capsys)
     assert "site.ply" in err and "--robots 500 do not fit" in err
     err = _err(capsys, [*base, "--crop", "0,0,10,10", "--resolution", "0.5"])
     assert "cells of 0.5 m cannot resolve" in err
-    err = _err(capsys, [*base[:-2], "--crop", "0,0,10,10"])
-    assert "ground relief" in err and "--z-max" in err
+    err = _err(capsys, [*base[:-1], "0.2", "--crop", "0,0,10,10"])
+    assert "exceeds z_max 0.2 m; pass --z-max 0.3" in err
     err = _err(capsys, [*base, "--crop", "0,0,1.5,10"])
     assert "x extent 1.5 m is outside [2, 500] m" in err
     err = _err(capsys, [*base, "--crop", "50,50,60,60"])
