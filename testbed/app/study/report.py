@@ -762,8 +762,9 @@ def write_figures(run: StudyRun) -> list[str]:
     trial = _recorded_trial(run)
     if trial is None:
         notes.append("Map / prediction / confidence sequence (Figs. 12-13) skipped: no trial "
-                     "of this study was recorded (set `record = true` in [base], or record "
-                     "one trial with `fourcnet run`).")
+                     "of this study was recorded (record the first trial of each cell with "
+                     f"`fourcnet study {run.study.path} --record 1`: finished trials run "
+                     "again with recording on and keep their results).")
     else:
         plot_map_sequence(trial, d / "map_sequence.png")
         notes.append(f"`map_sequence.png`: ground truth, observed map, prediction and "
