@@ -20,7 +20,9 @@ from scipy.spatial import ConvexHull
 from testbed.core.config import ConfigError, check_range
 from testbed.core.maps import OBSTACLE_HEIGHT
 
-Kind = Literal["bush", "trees", "bed", "hedge", "plot", "grove", "rock", "outcrop"]
+Kind = Literal[
+    "bush", "trees", "bed", "hedge", "plot", "grove", "rock", "outcrop", "ring", "vines"
+]
 KINDS: tuple[str, ...] = get_args(Kind)
 SPARSE_KINDS = ("bush", "trees", "bed")  # the default (sparse) world's kinds
 
@@ -45,7 +47,10 @@ class ObstacleConfig:
     bed), hedge (long straight, L- or U-shaped row), plot (rectangular flower beds in rows,
     some joined into dead-end combs), grove (ring of trunks around a pocket with one way in),
     rock (one angular, faceted boulder), outcrop (a bent ridge of overlapping boulders; rock
-    and outcrop are the `rocky` data family's shapes, held out from training)."""
+    and outcrop are the `rocky` data family's shapes, held out from training), ring (a round
+    raised bed around a pocket, one opening), vines (parallel rows of thin posts, too close
+    for a robot to pass and open to LiDAR, with aisles between them; ring and vines are in
+    no data family: the `ring-vines` world is held out from training)."""
     shares: tuple[float, ...] = ()
     """Share of the target area per entry of kinds (same length, >= 0, not all 0; normalised):
     kinds are then placed one after another in the listed order, each up to its share (a kind
@@ -358,6 +363,48 @@ def _outcrop(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
     return pieces
 
 
+def _ring(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+    """Return a round raised bed: a ring 0.3-0.5 m wide and 1.2-2.0 m in radius, of
+    trapezoid segments, around a pocket with one 1.0-1.4 m opening."""
+    radius = rng.uniform(1.2, 2.0)
+    width = rng.uniform(0.3, 0.5)
+    opening = rng.uniform(1.0, 1.4) / radius
+    start = rng.uniform(0.0, 2 * np.pi) + opening / 2
+    span = 2 * np.pi - opening
+    n_seg = max(6, int(np.ceil(span * radius / 0.6)))
+    ang = start + np.linspace(0.0, span, n_seg + 1)
+    inner, outer = radius - width / 2, radius + width / 2
+    pieces = []
+    for a, b in zip(ang[:-1], ang[1:], strict=True):
+        # Each segment reaches a little past its neighbours' joint so the ring stays solid.
+        a0, b0 = a - 0.02, b + 0.02
+        pts = [[inner * np.cos(a0), inner * np.sin(a0)], [outer * np.cos(a0), outer * np.sin(a0)],
+               [outer * np.cos(b0), outer * np.sin(b0)], [inner * np.cos(b0), inner * np.sin(b0)]]
+        pieces.append(_hull(centre + np.array(pts)))
+    return pieces
+
+
+def _vines(centre: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+    """Return a vineyard block: 2-4 parallel rows 3-6 m long of octagonal posts 0.2-0.28 m
+    across, 0.08-0.16 m apart (LiDAR sees through, a Jackal does not fit), 1.4-1.8 m aisles."""
+    heading = rng.uniform(0.0, np.pi)
+    d = np.array([np.cos(heading), np.sin(heading)])
+    nrm = np.array([-d[1], d[0]])
+    n_rows = int(rng.integers(2, 5))
+    length = rng.uniform(3.0, 6.0)
+    aisle = rng.uniform(1.4, 1.8)
+    pieces = []
+    for k in range(n_rows):
+        row = centre + nrm * (k - (n_rows - 1) / 2) * aisle
+        t = -length / 2
+        while t <= length / 2:
+            r = rng.uniform(0.1, 0.14)
+            a = rng.uniform(0.0, np.pi / 4) + np.arange(8) * np.pi / 4
+            pieces.append(row + d * t + r * np.column_stack([np.cos(a), np.sin(a)]))
+            t += 2 * r + rng.uniform(0.08, 0.16)
+    return pieces
+
+
 WALL_WIDTH = 0.5  # m, a room wall's hedge (the hedge kind is 0.45-0.7 m wide)
 WALL_JITTER = 0.15  # share of the room side a wall line may move from the regular grid
 
@@ -428,6 +475,8 @@ MAKERS = {
     "grove": _grove,
     "rock": _rock,
     "outcrop": _outcrop,
+    "ring": _ring,
+    "vines": _vines,
 }
 
 

@@ -193,3 +193,47 @@ def test_thicket_patches_pack_the_obstacles_and_leave_meadows():
         ObstacleConfig(patches=0.9)
     with pytest.raises(ConfigError, match="patch_radius"):
         ObstacleConfig(patch_radius=0.1)
+
+
+def test_ring_beds_enclose_a_pocket_that_a_robot_enters_through_one_opening():
+    from testbed.world.obstacles import MAKERS
+
+    res, n = 0.05, 120  # 6 x 6 m at 5 cm, ring centred
+    for seed in range(5):
+        pieces = MAKERS["ring"](np.array([3.0, 3.0]), np.random.default_rng(seed))
+        grid = np.zeros((n, n), bool)
+        from testbed.world.obstacles import Obstacle
+
+        grid |= rasterize([Obstacle("ring", tuple(pieces), 0.0, 0.7)], (n, n), res)
+        labels, count = ndimage.label(~grid)
+        assert count == 1, seed  # the pocket is open (one free component) ...
+        r = round(0.3 / res)  # ... and a robot fits through its opening (robot_radius 0.3 m)
+        d = np.arange(-r, r + 1)
+        free = ~ndimage.binary_dilation(grid, structure=d[:, None] ** 2 + d**2 <= r * r)
+        labels, _ = ndimage.label(free)
+        assert labels[n // 2, n // 2] != 0 and labels[n // 2, n // 2] == labels[2, 2], seed
+        # The ring itself is solid: along a circle of its radius only the opening is free.
+        assert grid.mean() > 0.05
+
+
+def test_vine_rows_block_a_robot_but_leave_gaps_for_lidar():
+    from testbed.world.obstacles import MAKERS
+
+    for seed in range(5):
+        pieces = MAKERS["vines"](np.array([5.0, 5.0]), np.random.default_rng(seed))
+        gaps = [_poly_distance(a, b) for a, b in zip(pieces[:-1], pieces[1:], strict=True)]
+        along = [g for g in gaps if g < 0.5]  # neighbours in a row (not a row's last post)
+        rows = len(gaps) - len(along) + 1
+        assert 2 <= rows <= 4, seed
+        # LiDAR passes between posts; the Jackal (0.43 m wide) does not.
+        assert min(along) >= 0.05 and max(along) <= 0.25, (seed, min(along), max(along))
+
+
+@pytest.mark.parametrize("world", ["ring-vines", "ridge-rooms"])
+def test_held_out_worlds_are_deterministic_and_reachable(world):
+    cfg = trial_config({"world": world})
+    a = generate_terrain(cfg.terrain, 2).grid.obstacles
+    b = generate_terrain(cfg.terrain, 2).grid.obstacles
+    assert np.array_equal(a, b)
+    assert a.mean() == pytest.approx(cfg.terrain.obstacles.fraction, abs=0.01)
+    assert _reachable_share(a) > 0.75
