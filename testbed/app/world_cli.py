@@ -18,7 +18,8 @@ from typing import Annotated
 import tyro
 
 from testbed.core.cli import parse, usage_error
-from testbed.world.survey import SurveyOptions, check_site, read_site, site_summary, write_site
+from testbed.world.survey import SurveyOptions, read_site, site_summary, write_site
+from testbed.world.survey.check import check_site
 
 
 @dataclass(frozen=True)

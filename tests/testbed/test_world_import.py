@@ -15,7 +15,8 @@ from testbed.app.cli import main
 from testbed.app.trial import Trial
 from testbed.app.worlds import trial_config
 from testbed.core.config import ConfigError
-from testbed.world.survey import SurveyOptions, check_site, read_site, write_site
+from testbed.world.survey import SurveyOptions, read_site, write_site
+from testbed.world.survey.check import check_site
 from testbed.world.survey.synthetic import survey_points
 from testbed.world.terrain import generate_terrain
 from testbed.world.terrain_file import load_terrain_file
@@ -355,3 +356,16 @@ def test_a_bad_option_names_the_flag():
         SurveyOptions(crop=(5, 0, 1, 1))
     with pytest.raises(ConfigError, match="SurveyOptions.max_slope"):
         SurveyOptions(max_slope=95.0)
+
+
+def test_world_help_lists_import_and_its_typed_flags(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["world", "import", "--help"])
+    out = capsys.readouterr().out
+    assert exit_.value.code == 0
+    for flag in ("--out PATH", "--robots INT", "--max-step FLOAT", "--unknown {obstacle,free}"):
+        assert flag in out, flag
+    assert main(["world", "--help"]) == 0 and "import" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_:
+        main(["world", "export"])
+    assert exit_.value.code == 2 and "invalid choice 'export'" in capsys.readouterr().err

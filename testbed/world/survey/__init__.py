@@ -10,8 +10,9 @@ world and ``fourcnet world import`` writes as one:
 - ROS map_server maps, ``.yaml`` beside their image (`occupancy`), optionally with a DEM for
   heights.
 
-How heights become ground and obstacles is `testbed.world.survey.ground`; what a site must
-hold for a trial (`check_site`) and its files (`write_site`) are `testbed.world.survey.site`.
+How heights become ground and obstacles is `testbed.world.survey.ground`; a site's files
+(`write_site`) are `testbed.world.survey.site`, what it must hold for a trial
+`testbed.world.survey.check`.
 Every problem with a file is a ConfigError that names the file and what is wrong.
 """
 
@@ -24,7 +25,6 @@ from testbed.world.survey.site import (
     GROUND_CLEARANCE,
     Site,
     SurveyOptions,
-    check_site,
     site_summary,
     write_site,
 )
@@ -40,7 +40,6 @@ __all__ = [
     "SUFFIXES",
     "Site",
     "SurveyOptions",
-    "check_site",
     "read_site",
     "site_summary",
     "write_site",
