@@ -53,7 +53,10 @@ def _geokeys(tags) -> dict[int, int]:
 
 def read_geotiff(path: Path, what: str = "elevation model", heights: bool = True) -> Raster:
     """Return the checked Raster of ``path``; ``heights`` converts vertical units to metres."""
-    import tifffile
+    try:
+        import tifffile
+    except ImportError:
+        raise fail(path, "reading GeoTIFF needs tifffile: pip install tifffile") from None
 
     try:
         with tifffile.TiffFile(path) as tif:
