@@ -69,7 +69,9 @@ class TerrainConfig:
     .npz with heights (float m, [rows, cols], row 0 = south), obstacles (bool, same shape)
     and resolution (m per cell), or a grayscale 8/16-bit heights .png (top row = north,
     scaled to [0, z_max]) beside a `<stem>_obstacles.png` mask (nonzero = obstacle) at
-    `resolution`. None = generate."""
+    `resolution`; or survey data read by `testbed.world.survey` with its default rules: a
+    point cloud (.ply, .las, .laz, rasterised at `resolution`), a GeoTIFF DEM (.tif) or a ROS
+    map_server map (.yaml); see docs/worlds.md. None = generate."""
 
     def __post_init__(self) -> None:
         n = type(self).__name__

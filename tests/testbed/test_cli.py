@@ -53,7 +53,7 @@ def test_fourcnet_help_lists_every_subcommand(capsys, monkeypatch):
     out = _help(capsys, monkeypatch, ["--help"])
     names = [c.name for c in COMMANDS]
     assert names == ["run", "view", "study", "train", "data", "eval", "build-db", "serve", "robot",
-                     "predictors", "planners", "compare"]
+                     "predictors", "planners", "compare", "world"]
     for c in COMMANDS:
         assert re.search(rf"^  {re.escape(c.name)} +{re.escape(c.help)}$", out, re.M), c.name
 

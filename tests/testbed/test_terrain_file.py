@@ -119,7 +119,7 @@ def _bad(tmp_path: Path, name: str, **over) -> str:
             ),
             "outside [2, 500] m",
         ),
-        (lambda d: (d / "l.tif").write_bytes(b"x") and str(d / "l.tif"), "unknown format"),
+        (lambda d: (d / "l.xyz").write_bytes(b"x") and str(d / "l.xyz"), "unknown format"),
         (lambda d: (d / "m.npz").write_bytes(b"junk") and str(d / "m.npz"), "not a readable"),
         (lambda d: _png_without_mask(d), "no obstacle mask"),
         (lambda d: _rgb_png(d), "grayscale"),
