@@ -23,6 +23,7 @@ Timelines: ``tick`` (control ticks, sequence) and ``sim_time`` (simulated second
 from __future__ import annotations
 
 import os
+import sys
 import threading
 import warnings
 from datetime import timedelta
@@ -40,7 +41,8 @@ os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_st
 import rerun as rr  # noqa: E402 - after its log filter
 import rerun.blueprint as rrb  # noqa: E402
 
-from testbed.core.maps import OBSTACLE_HEIGHT, GridMap
+from testbed.app.viewer import DISPLAY_VARS, has_display
+from testbed.core.maps import OBSTACLE_HEIGHT, TERRAIN_SCALE, GridMap
 from testbed.core.runio import OutputFull
 
 DEFAULT_VIEWER_PORT = 9876  # gRPC port of a viewer spawned by the recorder
@@ -53,14 +55,48 @@ LINE_RADII = {"path": 0.03, "trail": 0.015}  # m, drawn line half-widths
 OBSERVED_FLOOR = 40  # uint8 code of an observed cell of value 0; code 0 = unobserved
 MAP_KINDS = ("observed", "predicted", "confidence", "trajectories")
 SCALAR_KINDS = ("energy_used", "energy_left", "distance")
-ROBOT_COLORS = (  # RGB per robot index, cycled
-    (230, 97, 1),
-    (31, 120, 180),
-    (51, 160, 44),
-    (227, 26, 28),
-    (106, 61, 154),
-    (177, 89, 40),
+MAP_TITLES = {  # panel titles, short enough for a quarter of the maps column
+    "observed": "observed",
+    "predicted": "predicted",
+    "confidence": "confidence",
+    "trajectories": "trajectories",
+}
+ROBOT_COLORS = (  # RGB per robot index, cycled: matplotlib's tab10, ten distinct hues
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
 )
+TEAM_COLOR = (150, 150, 150)  # the team's series: neutral, seen on dark and light themes
+TEAM_SERIES = {  # team/<name>: (legend name, colour)
+    "coverage": ("team coverage", TEAM_COLOR),
+    "sweep_limit": ("sweep limit", (180, 130, 255)),
+    "efficiency": ("efficiency", (255, 200, 60)),
+    "overlap": ("overlap", (90, 200, 220)),
+    "energy_used": ("team energy used", TEAM_COLOR),
+}
+PANEL_KEY = """\
+**world**: terrain at its true height (colour = height, see *colour keys*), obstacles
+(grey), each robot's body, LiDAR hits, planned path (thick), goal (ball), driven trail (thin).
+
+**maps**: one row per robot (its name and colour above), north up. **observed**: what its
+LiDAR has seen (black = not yet seen, greys = ground, darker is lower, white = obstacle).
+**predicted**: the predictor's whole map (same greys). **confidence**: black = unsure,
+white = certain. **trajectories**: teammates' trails received over the radio (white);
+"no exchange yet" until one arrives (with a short radio range a trial may have none).
+
+**plots**: energy used and left (Eq. 1 units) and distance (m) per robot; team energy used;
+team coverage, sweep limit, efficiency and overlap (%). Time: simulated seconds.
+"""
+MAX_MESH_SIDE = 200  # terrain mesh vertices per side at most (even stride)
+LABEL_COLOR = (235, 235, 235)  # text drawn over the maps
+NO_EXCHANGE = "no exchange yet"  # drawn on a trajectories map until a teammate's trail arrives
 PNG_KINDS = ("predicted", "confidence")  # maps stored PNG-compressed (lossless) in the .rrd
 # Rerun compresses chunk by chunk and pays ~1 KB per chunk, so few big chunks make small files
 # (a 300 s trial at rerun's default 0.2 s wall-clock flush was 3x larger). A live viewer gets
@@ -129,11 +165,58 @@ def encode_png(image: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+def viridis(values: np.ndarray) -> np.ndarray:
+    """Return ``[..., 3]`` uint8 RGB viridis colours of ``[0, 1]`` values (OpenCV's table)."""
+    v = to_u8(values)
+    bgr = cv2.applyColorMap(v.reshape(-1, 1), cv2.COLORMAP_VIRIDIS).reshape(-1, 3)
+    return bgr[:, ::-1].reshape(*v.shape, 3)
+
+
+def _mesh_axis(n: int, max_side: int) -> np.ndarray:
+    """Return vertex indices along one axis of ``n`` cells: an even stride, the last kept."""
+    step = max(1, int(np.ceil(n / max_side)))
+    idx = np.arange(0, n, step)
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def terrain_mesh(
+    grid: GridMap, max_side: int = MAX_MESH_SIDE
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return ``(vertices [N, 3] m, triangles [M, 3], colours [N, 3] uint8)`` of the terrain.
+
+    Vertices sit at cell centres at their true height (MuJoCo's heightfield: each square
+    split along its (row, col) -> (row + 1, col + 1) diagonal), at most ``max_side`` per side
+    (an even stride of cells, the last row and column kept); colours are viridis of
+    ``z / z_max``.
+    """
+    heights = np.asarray(grid.heights, dtype=np.float32)
+    rows, cols = heights.shape
+    ri, ci = _mesh_axis(rows, max_side), _mesh_axis(cols, max_side)
+    z = heights[np.ix_(ri, ci)]
+    res = grid.resolution
+    yy, xx = np.meshgrid(
+        grid.origin[1] + (ri + 0.5) * res, grid.origin[0] + (ci + 0.5) * res, indexing="ij"
+    )
+    vertices = np.stack([xx, yy, z], axis=-1).reshape(-1, 3).astype(np.float32)
+    h, w = z.shape
+    if h < 2 or w < 2:
+        triangles = np.zeros((0, 3), dtype=np.uint32)
+    else:
+        v = np.arange(h * w, dtype=np.uint32).reshape(h, w)
+        a, b, c, d = v[:-1, :-1], v[:-1, 1:], v[1:, :-1], v[1:, 1:]  # (r, c) ... (r+1, c+1)
+        triangles = np.concatenate(
+            [np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]
+        )
+    colors = viridis(z.reshape(-1) / grid.z_max)
+    return vertices, triangles, colors
+
+
 def obstacle_boxes(grid: GridMap) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(centers, half_sizes)`` in metres of boxes covering the obstacle cells.
 
-    Each box is one horizontal run of obstacle cells within a row, from z = 0 to the
-    obstacle height, so a map needs far fewer boxes than it has obstacle cells.
+    Each box is one horizontal run of obstacle cells within a row, so a map needs far fewer
+    boxes than it has obstacle cells. It stands on the terrain as the obstacle does: from the
+    lowest ground under the run to the obstacle height above the highest.
     """
     occ = np.asarray(grid.obstacles, dtype=bool)
     padded = np.pad(occ, ((0, 0), (1, 1))).astype(np.int8)
@@ -143,16 +226,55 @@ def obstacle_boxes(grid: GridMap) -> tuple[np.ndarray, np.ndarray]:
     res = grid.resolution
     cx = grid.origin[0] + (starts + stops) * 0.5 * res
     cy = grid.origin[1] + (rows + 0.5) * res
-    centers = np.stack([cx, cy, np.full_like(cx, OBSTACLE_HEIGHT / 2)], axis=-1)
+    if len(rows):
+        flat = np.append(np.asarray(grid.heights, dtype=np.float32).reshape(-1), 0.0)
+        width = occ.shape[1]
+        bounds = np.stack([rows * width + starts, rows * width + stops], -1).reshape(-1)
+        low = np.minimum.reduceat(flat, bounds)[::2]
+        high = np.maximum.reduceat(flat, bounds)[::2] + OBSTACLE_HEIGHT
+    else:
+        low = high = np.zeros(0, dtype=np.float32)
+    centers = np.stack([cx, cy, (low + high) / 2], axis=-1)
     half = np.stack(
-        [
-            (stops - starts) * 0.5 * res,
-            np.full_like(cx, res / 2),
-            np.full_like(cx, OBSTACLE_HEIGHT / 2),
-        ],
-        axis=-1,
+        [(stops - starts) * 0.5 * res, np.full_like(cx, res / 2), (high - low) / 2], axis=-1
     )
     return centers.astype(np.float32), half.astype(np.float32)
+
+
+KEY_WIDTH = 160  # px, colour-key bars
+KEY_LABELS = 160  # px, the column left of the bars their labels are centred in
+KEY_BAR = 12  # px, bar height
+KEY_STEP = 24  # px, from one bar to the next
+
+
+def colour_keys(z_max: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Return ``(image [H, W, 3] uint8, label positions [K, 2] px, labels)``: one bar per
+    colour scale of the views, each labelled on its left.
+
+    The bars use the logged codes: viridis terrain height (3-D world), `observed_codes`
+    (black = unobserved), predicted map values (ground ``TERRAIN_SCALE * z / z_max``,
+    obstacles 1), confidence, and received trajectories.
+    """
+    t = np.linspace(0.0, 1.0, KEY_WIDTH, dtype=np.float32)
+    ground = t * TERRAIN_SCALE
+    observed = observed_codes(np.where(t > 0.85, 1.0, ground), t >= 0.15)
+    predicted = to_u8(np.where(t > 0.85, 1.0, ground))
+    bars = [
+        (f"terrain 0 - {z_max:g} m", viridis(t)),
+        ("observed", observed),
+        ("predicted", predicted),
+        ("confidence 0 - 1", to_u8(t)),
+        ("trajectories", np.where(t > 0.5, 255, 0).astype(np.uint8)),
+    ]
+    image = np.zeros((KEY_STEP * len(bars), KEY_LABELS + KEY_WIDTH, 3), dtype=np.uint8)
+    at, labels = [], []
+    for i, (label, row) in enumerate(bars):
+        top = KEY_STEP * i + (KEY_STEP - KEY_BAR) // 2
+        rgb = row if row.ndim == 2 else np.repeat(row[:, None], 3, axis=1)
+        image[top : top + KEY_BAR, KEY_LABELS:] = rgb[None]
+        at.append((KEY_LABELS / 2, top + KEY_BAR / 2))
+        labels.append(label)
+    return image, np.asarray(at, dtype=np.float32), labels
 
 
 def decimate(points: np.ndarray, max_points: int, *, keep_last: bool = False) -> np.ndarray:
@@ -167,11 +289,32 @@ def decimate(points: np.ndarray, max_points: int, *, keep_last: bool = False) ->
     return out
 
 
+def robot_rows(robot_names: list[str]) -> rrb.Vertical:
+    """Return the maps column: one row per robot, a container named after the robot, holding
+    its observed, predicted, confidence and trajectories panels (titled by kind only)."""
+    return rrb.Vertical(
+        *[
+            rrb.Horizontal(
+                *[
+                    rrb.Spatial2DView(
+                        name=MAP_TITLES[k], origin=f"/robots/{n}/{k}", background=(0, 0, 0)
+                    )
+                    for k in MAP_KINDS
+                ],
+                name=n,
+            )
+            for n in robot_names
+        ],
+        name="maps",
+    )
+
+
 def default_blueprint(robot_names: list[str]) -> rrb.Blueprint:
     """Return the layout sent with every recording.
 
-    Left: the 3-D world view and the ground truth over energy / distance / coverage plots.
-    Right: one row per robot of its observed, predicted, confidence and trajectory maps.
+    Left: the 3-D world view beside the ground truth and the colour keys, over energy,
+    distance, coverage and team-energy plots, over the events log and the panel key.
+    Right: one row per robot (`robot_rows`).
     """
     world = rrb.Spatial3DView(
         name="world",
@@ -179,40 +322,47 @@ def default_blueprint(robot_names: list[str]) -> rrb.Blueprint:
         contents=["+ /world/**", "- /world/ground_truth"],
     )
     truth = rrb.Spatial2DView(name="ground truth", origin="/world/ground_truth")
-    energy = rrb.TimeSeriesView(
-        name="energy",
-        origin="/",
-        contents=[
-            f"+ /robots/{n}/{k}" for n in robot_names for k in ("energy_used", "energy_left")
-        ],
-    )
-    distance = rrb.TimeSeriesView(
-        name="distance (m)",
-        origin="/",
-        contents=[f"+ /robots/{n}/distance" for n in robot_names],
-    )
-    coverage = rrb.TimeSeriesView(
-        name="coverage (%)",
-        origin="/team",
-        contents=[f"+ /team/{k}" for k in ("coverage", "sweep_limit", "efficiency", "overlap")],
-    )
-    maps = rrb.Grid(
-        *[
-            rrb.Spatial2DView(name=f"{n} {k}", origin=f"/robots/{n}/{k}")
-            for n in robot_names
-            for k in MAP_KINDS
-        ],
-        grid_columns=len(MAP_KINDS),
+    keys = rrb.Spatial2DView(name="colour keys", origin="/keys/colours", background=(0, 0, 0))
+
+    def series(name: str, kind: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(
+            name=name,
+            origin="/",
+            contents=[f"+ /robots/{n}/{kind}" for n in robot_names],
+            plot_legend=rrb.PlotLegend(corner="LeftTop"),
+        )
+
+    plots = rrb.Horizontal(
+        rrb.Tabs(
+            series("energy used", "energy_used"),
+            series("energy left", "energy_left"),
+            series("distance (m)", "distance"),
+        ),
+        rrb.TimeSeriesView(
+            name="team energy",
+            origin="/team",
+            contents=["+ /team/energy_used"],
+            plot_legend=rrb.PlotLegend(corner="LeftTop"),
+        ),
+        rrb.TimeSeriesView(
+            name="coverage (%)",
+            origin="/team",
+            contents=[f"+ /team/{k}" for k in ("coverage", "sweep_limit", "efficiency", "overlap")],
+            plot_legend=rrb.PlotLegend(corner="LeftTop"),
+        ),
     )
     left = rrb.Vertical(
-        rrb.Horizontal(world, truth, column_shares=[3, 1]),
-        rrb.Horizontal(rrb.Tabs(energy, distance), coverage),
-        rrb.TextLogView(name="events", origin="/events"),
-        row_shares=[4, 2, 1],
+        rrb.Horizontal(world, rrb.Vertical(truth, keys, row_shares=[3, 2]), column_shares=[2, 1]),
+        plots,
+        rrb.Horizontal(
+            rrb.TextLogView(name="events", origin="/events"),
+            rrb.TextDocumentView(name="key", origin="/keys/panels"),
+        ),
+        row_shares=[5, 3, 1.5],
     )
     return rrb.Blueprint(
-        rrb.Horizontal(left, maps, column_shares=[3, 2]),
-        rrb.TimePanel(timeline="sim_time"),
+        rrb.Horizontal(left, robot_rows(robot_names), column_shares=[1, 1]),
+        rrb.TimePanel(timeline="sim_time", state="collapsed"),
         collapse_panels=True,
     )
 
@@ -234,6 +384,8 @@ class TrialRecorder:
     recording_id: unique per trial, e.g. ``f"{study}/{trial_id}/{seed}"``.
     robot_names: every robot, in team order (fixes colours and the blueprint's map grid).
     spawn_viewer: also spawn a native viewer and stream to it (file and viewer at once).
+    Without a display (`testbed.app.viewer.has_display`) it says so in one stderr line and
+    writes the file only (or, without a path, logs nothing).
     connect_url: also stream to a running viewer at this gRPC url
     (``rerun+http://127.0.0.1:9876/proxy``).
     map_levels: grey levels (2-256) kept in logged predicted and confidence images; 256 is
@@ -279,17 +431,34 @@ class TrialRecorder:
         self._pending: dict[tuple[str, str], np.ndarray] = {}  # drawn once the period passes
         self._pose_z: dict[str, float] = {}  # m, last pose height per robot
         self._body_logged: set[str] = set()
+        self._labelled: set[str] = set()  # robots whose map panels carry their name
+        self._received: dict[str, bool] = {}  # robot -> its trajectories map shows a trail
         self._lock = threading.Lock()
         self._closed = False
         self.map_levels = int(map_levels)
         self.detail_period = float(detail_period)
 
+        if spawn_viewer and not has_display():
+            keep = (
+                f"writing {self.path.name} only; open it afterwards with `fourcnet view RUN --web`"
+                if self.path is not None
+                else "nothing is recorded (add --record true to keep recording.rrd)"
+            )
+            print(
+                f"fourcnet: no display for the live viewer ({', '.join(DISPLAY_VARS)} unset); "
+                f"{keep}",
+                file=sys.stderr,
+            )
+            spawn_viewer = False
         live = spawn_viewer or connect_url is not None
         self._rec = rr.RecordingStream(
             application_id,
             recording_id=recording_id,
             batcher_config=LIVE_BATCHER if live else FILE_BATCHER,
         )
+        self._enabled = live or self.path is not None  # False: every log call is a no-op
+        if not self._enabled:
+            return
         sinks: list[rr.FileSink | rr.GrpcSink] = []
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -338,6 +507,8 @@ class TrialRecorder:
             for name in self.robot_names:  # held-back paths / trails / goals go out last
                 self._flush_pending(name, force=True)
             self._closed = True
+        if not self._enabled:
+            return
         full = self.path is not None and _device_full(self.path.parent)
         try:
             # Bounded: a sink that failed (a full disk) must not block the trial; on a disk
@@ -373,6 +544,8 @@ class TrialRecorder:
             raise RuntimeError(
                 f"TrialRecorder {self.recording_id!r} is closed; cannot log {entity}"
             )
+        if not self._enabled:
+            return
         if not static and self._tick is not None:
             # Timeline state is thread-local in rerun: stamp it here so any thread may log.
             self._rec.set_time("tick", sequence=self._tick)
@@ -382,27 +555,17 @@ class TrialRecorder:
     # -- world -----------------------------------------------------------------------------
 
     def log_world(self, grid: GridMap) -> None:
-        """Log the static world: terrain, obstacles and the ground-truth map image.
+        """Log the static world: terrain, obstacles, the ground-truth map image and the keys.
 
-        ``world/terrain`` is a rerun GridMap: heights as uint8 ``255 * z / z_max`` with the
-        viridis colormap, one texel per cell, lower-left corner at the grid origin, z = 0.
+        ``world/terrain`` is a `terrain_mesh` at the true heights (viridis of ``z / z_max``);
+        obstacles stand on it. ``keys/colours`` is the `colour_keys` image with its labels.
         """
         self._grid = grid
-        heights = to_u8(np.asarray(grid.heights, dtype=np.float32) / grid.z_max)
-        rows, cols = grid.shape
         self._log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        vertices, triangles, colors = terrain_mesh(grid)
         self._log(
             "world/terrain",
-            rr.GridMap(
-                # The GridMap texture's first row is drawn at the top (north): flip.
-                data=north_up(heights).tobytes(),
-                format=rr.components.ImageFormat(
-                    width=cols, height=rows, color_model="L", channel_datatype="U8"
-                ),
-                cell_size=grid.resolution,
-                translation=[grid.origin[0], grid.origin[1], 0.0],
-                colormap=rr.components.Colormap.Viridis,
-            ),
+            rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles, vertex_colors=colors),
             static=True,
         )
         centers, half_sizes = obstacle_boxes(grid)
@@ -417,6 +580,13 @@ class TrialRecorder:
             static=True,
         )
         self._log("world/ground_truth", rr.Image(north_up(to_u8(grid.image()))), static=True)
+        image, at, labels = colour_keys(grid.z_max)
+        self._log("keys/colours", rr.Image(image), static=True)
+        self._log(
+            "keys/colours/labels",
+            rr.Points2D(at, radii=0.0, labels=labels, colors=(220, 220, 220), show_labels=True),
+            static=True,
+        )
 
     # -- robots ----------------------------------------------------------------------------
 
@@ -566,6 +736,31 @@ class TrialRecorder:
             images["confidence"] = to_u8(confidence, self.map_levels)
         if trajectories is not None:
             images["trajectories"] = np.where(np.asarray(trajectories) > 0, 255, 0).astype(np.uint8)
+        if name not in self._labelled:  # the row label: the robot's name over its colour
+            self._labelled.add(name)
+            rows, cols = images["observed"].shape
+            band = max(1.0, rows * 0.012)  # half-width of the colour band, cells
+            for kind in MAP_KINDS:
+                self._log(
+                    f"robots/{name}/{kind}/robot",
+                    rr.LineStrips2D(
+                        [[(0.0, -band), (float(cols), -band)]],
+                        radii=band,
+                        colors=[self._colors[name]],
+                        labels=[name],
+                        show_labels=False,
+                    ),
+                    rr.Points2D(
+                        [(cols / 2, -band * 5)],
+                        radii=0.0,
+                        labels=[name],
+                        colors=[LABEL_COLOR],
+                        show_labels=True,
+                    ),
+                    static=True,
+                )
+        if "trajectories" in images:
+            self._note_exchange(name, images["trajectories"])
         for kind, img in images.items():
             if not self._changed(name, kind, img):
                 continue
@@ -575,17 +770,44 @@ class TrialRecorder:
                 image = rr.Image(north_up(img))
             self._log(f"robots/{name}/{kind}", image)
 
+    def _note_exchange(self, name: str, trajectories: np.ndarray) -> None:
+        """Write NO_EXCHANGE across an empty trajectories map; clear it once one arrives."""
+        received = bool(trajectories.any())
+        if self._received.get(name) == received:
+            return
+        self._received[name] = received
+        entity = f"robots/{name}/trajectories/note"
+        if received:
+            self._log(entity, rr.Clear(recursive=False))
+            return
+        rows, cols = trajectories.shape
+        self._log(
+            entity,
+            rr.Points2D(
+                [(cols / 2, rows / 2)],
+                radii=0.0,
+                labels=[NO_EXCHANGE],
+                colors=[LABEL_COLOR],
+                show_labels=True,
+            ),
+        )
+
     # -- scalars and events ----------------------------------------------------------------
 
     def _log_static_styles(self) -> None:
+        """Log each series' legend name and colour, and the panel key (``keys/panels``)."""
         for robot in self.robot_names:
-            for kind in SCALAR_KINDS:
+            for kind in SCALAR_KINDS:  # one plot per kind, so the robot names the series
                 self._log(
                     f"robots/{robot}/{kind}",
-                    rr.SeriesLines(colors=[self._colors[robot]], names=[f"{robot} {kind}"]),
+                    rr.SeriesLines(colors=[self._colors[robot]], names=[robot]),
                     static=True,
                 )
-        self._log("team/coverage", rr.SeriesLines(names=["team coverage"]), static=True)
+        for kind, (label, color) in TEAM_SERIES.items():
+            self._log(f"team/{kind}", rr.SeriesLines(colors=[color], names=[label]), static=True)
+        self._log(
+            "keys/panels", rr.TextDocument(PANEL_KEY, media_type="text/markdown"), static=True
+        )
 
     def log_scalars(
         self, name: str, *, energy_used: float, energy_left: float, distance: float

@@ -22,10 +22,13 @@ class ViewArgs:
     web: bool = False
     """Serve the web viewer on 127.0.0.1 instead of opening a window."""
     port: int = DEFAULT_WEB_PORT
-    """Web viewer HTTP port (1-65535)."""
+    """Web viewer HTTP port on 127.0.0.1 (1-65535; 0 = any free port, printed in the URL)."""
+    grpc_port: int | None = None
+    """Port the web viewer streams the recording from (None = --port + 1; a free port when
+    --port is 0). Forward both over ssh to view a remote run (docs/viewer.md)."""
 
 
 def main(argv: list[str], prog: str = "fourcnet view") -> int:
     """Run ``fourcnet view``; return the exit code."""
     args = parse(ViewArgs, argv, prog, ViewArgs.__doc__)
-    return view(args.target, web=args.web, port=args.port)
+    return view(args.target, web=args.web, port=args.port, grpc_port=args.grpc_port)

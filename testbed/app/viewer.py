@@ -7,16 +7,21 @@ rerun-sdk wheel, run as ``python -m rerun_cli`` so it is found without an activa
 from __future__ import annotations
 
 import os
+import signal
+import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 from urllib.parse import quote
 
 from testbed.core.config import UserError
+from testbed.core.signals import Terminated, exit_code, handle_sigterm
 
 RECORDING_NAME = "recording.rrd"  # file a trial writes into its run folder (DESIGN.md)
 DEFAULT_WEB_PORT = 9090  # HTTP port of the web viewer
-DEFAULT_GRPC_PORT = 9876  # gRPC port the web viewer streams the recording from
+DEFAULT_GRPC_PORT = 9876  # gRPC port of rerun's own default (a spawned live viewer)
+STOP_TIMEOUT_S = 5.0  # seconds the viewer gets to exit on SIGTERM before SIGKILL
 LOOPBACK = "127.0.0.1"  # the web viewer is served to this machine only
 DISPLAY_VARS = ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")  # any one lets a window open
 
@@ -72,8 +77,9 @@ def check_recording(path: Path) -> None:
     except OSError as err:
         raise RecordingDamaged(f"{path}: cannot read the recording ({err.strerror})") from None
     if size == 0:
-        raise RecordingDamaged(f"{path}: the recording is empty (0 bytes); rerun the trial with "
-                               "recording on")
+        raise RecordingDamaged(
+            f"{path}: the recording is empty (0 bytes); rerun the trial with recording on"
+        )
     if head != RRD_MAGIC:
         raise RecordingDamaged(f"{path}: not a rerun recording (no RRF2 header)")
     if RRD_FOOTER not in tail:
@@ -92,8 +98,10 @@ def partial_run(recording: Path) -> Path | None:
     return None
 
 
-def web_viewer_url(port: int = DEFAULT_WEB_PORT, grpc_port: int = DEFAULT_GRPC_PORT) -> str:
-    """Return the browser URL of a web viewer on loopback ``port`` reading gRPC ``grpc_port``."""
+def web_viewer_url(port: int = DEFAULT_WEB_PORT, grpc_port: int | None = None) -> str:
+    """Return the browser URL of a web viewer on loopback ``port`` reading gRPC ``grpc_port``
+    (default ``port + 1``, as `view` serves it)."""
+    grpc_port = port + 1 if grpc_port is None else grpc_port
     source = quote(f"rerun+http://{LOOPBACK}:{grpc_port}/proxy", safe="")
     return f"http://{LOOPBACK}:{port}/?url={source}"
 
@@ -103,9 +111,10 @@ def viewer_command(
     *,
     web: bool = False,
     port: int = DEFAULT_WEB_PORT,
-    grpc_port: int = DEFAULT_GRPC_PORT,
+    grpc_port: int | None = None,
 ) -> list[str]:
-    """Return the ``rerun`` command line that shows ``recording`` natively or on the web."""
+    """Return the ``rerun`` command line that shows ``recording`` natively or on the web
+    (HTTP on ``port``, gRPC on ``grpc_port``, default ``port + 1``)."""
     cmd = [sys.executable, "-m", "rerun_cli"]
     if web:
         cmd += [
@@ -115,9 +124,72 @@ def viewer_command(
             "--web-viewer-port",
             str(port),
             "--port",
-            str(grpc_port),
+            str(port + 1 if grpc_port is None else grpc_port),
         ]
     return [*cmd, str(recording)]
+
+
+def port_free(port: int, host: str = LOOPBACK) -> bool:
+    """Return whether a server can listen on ``host:port`` now (bound and released at once,
+    with SO_REUSEADDR as servers use, so only a live listener makes it busy)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def free_port(host: str = LOOPBACK, avoid: int | None = None) -> int:
+    """Return a TCP port the system reports free on ``host`` (never ``avoid``)."""
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            sock.bind((host, 0))
+            port = int(sock.getsockname()[1])
+        if port != avoid:
+            return port
+
+
+def serve_ports(port: int, grpc_port: int | None) -> tuple[int, int]:
+    """Return the ``(web, gRPC)`` ports `view` serves on: ``port`` (0 = any free port) and
+    ``grpc_port`` (None = ``port + 1``, or any free port when ``port`` is 0)."""
+    if port == 0:
+        port = free_port()
+        if grpc_port is None:
+            grpc_port = free_port(avoid=port)
+    return port, port + 1 if grpc_port is None else grpc_port
+
+
+def _group_alive(pgid: int) -> bool:
+    """Return whether process group ``pgid`` still has a member."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def stop_viewer(proc: subprocess.Popen) -> None:
+    """Stop the viewer and everything it started: SIGTERM to its process group (it runs in
+    its own session), SIGKILL to what is left after STOP_TIMEOUT_S."""
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
+    deadline = time.monotonic() + STOP_TIMEOUT_S
+    while time.monotonic() < deadline:
+        proc.poll()  # reaps the wrapper so only live members keep the group
+        if not _group_alive(proc.pid):
+            return
+        time.sleep(0.05)
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
 
 
 def has_display() -> bool:
@@ -127,22 +199,41 @@ def has_display() -> bool:
     return any(os.environ.get(v) for v in DISPLAY_VARS)
 
 
+def _port_taken(port: int, what: str, flag: str) -> str | None:
+    """Return the one-line error for a busy ``port`` (``what``: its role), else None."""
+    if port_free(port):
+        return None
+    return (
+        f"fourcnet view: port {port} ({what}) on {LOOPBACK} is already in use (another "
+        f"`fourcnet view` or rerun viewer?); pick a free one with `{flag} N` (`--port 0` "
+        "picks free ports)"
+    )
+
+
+def _failure(line: str) -> bool:
+    """Return whether a rerun stderr line reports a failure (it may still exit 0)."""
+    return line.startswith("Error:") or "address already in use" in line.lower()
+
+
 def view(
     target: Path,
     web: bool = False,
     port: int = DEFAULT_WEB_PORT,
-    grpc_port: int = DEFAULT_GRPC_PORT,
+    grpc_port: int | None = None,
 ) -> int:
     """Show a trial recording; return 0, or 2 for a user mistake, or the viewer's failure code.
 
     target: a run folder holding ``recording.rrd``, or an ``.rrd`` file. web: serve the web
-    viewer on 127.0.0.1:``port`` (HTTP) and ``grpc_port`` instead of opening a window; the
-    URL is printed and the call blocks until interrupted (Ctrl-C returns 0). Returns 2 with a
-    one-line message when there is no recording, an empty or truncated one (`check_recording`)
-    or (natively) no display; a run folder without summary.json is labelled partial and still
-    shown. Returns 1 when the
-    viewer fails, even where it exits 0 after printing ``Error: ...`` (rerun does when it
-    cannot open a window).
+    viewer on 127.0.0.1:``port`` (HTTP; 0 = any free port) and ``grpc_port`` (gRPC, the
+    recording's stream; None = ``port + 1``) instead of opening a window; the URL is printed
+    and the call blocks until interrupted. Ctrl-C returns 0 and SIGTERM 143, both after
+    stopping the viewer and every process it started (`stop_viewer`).
+
+    Returns 2 with a one-line message when there is no recording, an empty or truncated one
+    (`check_recording`), a port is not a TCP port or is already taken, or (natively) there is
+    no display; a run folder without summary.json is labelled partial and still shown.
+    Returns 1 when the viewer fails, even where it exits 0 after printing ``Error: ...``
+    (rerun does when it cannot open a window).
     """
     try:
         recording = find_recording(target)
@@ -152,11 +243,15 @@ def view(
         return 2
     partial = partial_run(recording)
     if partial is not None:
-        print(f"fourcnet view: {partial} is a partial run (no summary.json: the trial failed or "
-              "was stopped); showing what it recorded", file=sys.stderr)
-    for name, p in (("--port", port), ("grpc port", grpc_port)):
-        if not 1 <= int(p) <= 65535:
-            print(f"fourcnet view: {name} {p} is not a TCP port; use 1-65535", file=sys.stderr)
+        print(
+            f"fourcnet view: {partial} is a partial run (no summary.json: the trial failed or "
+            "was stopped); showing what it recorded",
+            file=sys.stderr,
+        )
+    ports = (("--port", port, 0), ("--grpc-port", grpc_port, 1))
+    for name, p, low in ports:
+        if p is not None and not low <= int(p) <= 65535:
+            print(f"fourcnet view: {name} {p} is not a TCP port; use {low}-65535", file=sys.stderr)
             return 2
     if not web and not has_display():
         print(
@@ -165,11 +260,39 @@ def view(
             file=sys.stderr,
         )
         return 2
-    cmd = viewer_command(recording, web=web, port=port, grpc_port=grpc_port)
     if web:
-        print(f"Serving {recording} at {web_viewer_url(port, grpc_port)} (Ctrl-C to stop)")
+        port, grpc_port = serve_ports(int(port), grpc_port)
+        if port == grpc_port:
+            print(
+                f"fourcnet view: --grpc-port {grpc_port} is the web port; use another",
+                file=sys.stderr,
+            )
+            return 2
+        for p, what, flag in ((port, "web viewer", "--port"), (grpc_port, "gRPC", "--grpc-port")):
+            if not 1 <= p <= 65535:
+                print(f"fourcnet view: {flag} {p} is not a TCP port; use 1-65535", file=sys.stderr)
+                return 2
+            taken = _port_taken(p, what, flag)
+            if taken is not None:
+                print(taken, file=sys.stderr)
+                return 2
+    cmd = viewer_command(recording, web=web, port=port, grpc_port=grpc_port)
+    previous = handle_sigterm()  # SIGTERM stops the viewer as Ctrl-C does
     try:
-        proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, errors="replace")
+        return _run_viewer(cmd, target, recording, web, port, grpc_port)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run_viewer(
+    cmd: list[str], target: Path, recording: Path, web: bool, port: int, grpc_port: int | None
+) -> int:
+    """Run the viewer ``cmd`` in its own session until it exits or the user stops it."""
+    try:
+        proc = subprocess.Popen(
+            cmd, stderr=subprocess.PIPE, text=True, errors="replace", start_new_session=True
+        )
     except OSError as err:
         print(
             f"fourcnet view: could not start the rerun viewer ({err}); "
@@ -179,15 +302,22 @@ def view(
         return 1
     error = None
     try:
+        if web:
+            print(
+                f"Serving {recording} at {web_viewer_url(port, grpc_port)} (Ctrl-C to stop)",
+                flush=True,
+            )
         for line in proc.stderr:  # forwarded as it comes; rerun reports failures here
             sys.stderr.write(line)
-            if line.startswith("Error:") and error is None:
+            if error is None and _failure(line):
                 error = line.strip()
         code = proc.wait()
-    except KeyboardInterrupt:
-        proc.terminate()
-        proc.wait()
-        return 0
+    except KeyboardInterrupt as exc:
+        stop_viewer(proc)
+        return exit_code(exc) if isinstance(exc, Terminated) else 0
+    finally:
+        if proc.poll() is None or _group_alive(proc.pid):
+            stop_viewer(proc)
     if code == 0 and error is None:
         return 0
     print(
