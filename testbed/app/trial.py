@@ -17,7 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from planner.base import STATS, Planner
-from planner.belief import belief_from
+from planner.belief import Belief, belief_from
 from planner.config import PlannerConfig
 from planner.registry import DEFAULT, PLANNERS
 from planner.territory import team_territories
@@ -226,13 +226,21 @@ class Trial:
         self.plan_calls = 0
         self.initial_coverage = 100.0 * self.sim.team_coverage()
         self.sweep_limit = sweep_limit(cfg, self.initial_coverage, [self.budget] * cfg.robots)
+        self.dt = 1.0 / cfg.sim.control_rate
+        """Control period (s)."""
+        self.plan_every = max(1, int(round(cfg.plan_period / self.dt)))
+        """Control ticks per planning cycle."""
+        self.max_ticks = int(round(cfg.max_time / self.dt))
+        """Control ticks after which the trial stops."""
 
-    def _plan(self) -> None:
-        """Run one planning cycle for every active robot: predict (batched), then choose."""
+    def beliefs(self) -> list[tuple[int, Belief]]:
+        """Return ``(robot, belief)`` of every active robot for this planning cycle: one
+        batched predictor call on the robots' own maps (empty when every robot is out of
+        energy). Keeps each robot's prediction and confidence for the recording."""
         sim = self.sim
         active = [i for i in range(sim.n) if not sim.energy[i].exhausted]
         if not active:
-            return
+            return []
         obs = np.stack([sim.maps[i].image() for i in active])
         mask = np.stack([sim.maps[i].observed for i in active])
         traj = np.stack([sim.comms.images[i] for i in active])
@@ -240,19 +248,34 @@ class Trial:
             self.on_plan(self, active, obs, mask, traj)
         t0 = time.perf_counter()
         pred = self.predictor.predict(obs, mask, traj)
-        t1 = time.perf_counter()
-        sim.timers.add("prediction", t1 - t0)
+        sim.timers.add("prediction", time.perf_counter() - t0)
         g = self.terrain.grid
+        out = []
         for k, i in enumerate(active):
             belief = belief_from(pred, k, g, mask[k], traj[k], self.territories[i])
             # Log the confidence the planner used: uniform (0) on predicted cells without a CN.
             self.last_prediction[i] = (pred.image[k], 1.0 - belief.uncertainty())
-            pose = sim.world.pose(i)
-            self.planners[i].plan(belief, (pose[0], pose[1], pose[3]), sim.energy[i].left)
-        sim.timers.add("planning", time.perf_counter() - t1)
+            out.append((i, belief))
+        return out
+
+    def pose_xy_yaw(self, robot: int) -> tuple[float, float, float]:
+        """Return robot `robot`'s ``(x, y, yaw)`` (m, rad), as its planner receives it."""
+        pose = self.sim.world.pose(robot)
+        return pose[0], pose[1], pose[3]
+
+    def _plan(self) -> None:
+        """Run one planning cycle for every active robot: predict (batched), then choose."""
+        beliefs = self.beliefs()
+        if not beliefs:
+            return
+        t1 = time.perf_counter()
+        for i, belief in beliefs:
+            self.planners[i].plan(belief, self.pose_xy_yaw(i), self.sim.energy[i].left)
+        self.sim.timers.add("planning", time.perf_counter() - t1)
         self.plan_calls += 1
 
-    def _finished(self) -> bool:
+    def finished(self) -> bool:
+        """Return True once every robot is out of energy or its planner is done."""
         sim = self.sim
         return all(sim.energy[i].exhausted or self.planners[i].done for i in range(sim.n))
 
@@ -289,48 +312,15 @@ class Trial:
                 spawn_viewer=self.viewer,
             )
             rec.log_world(self.terrain.grid)
-        dt = 1.0 / cfg.sim.control_rate
-        plan_every = max(1, int(round(cfg.plan_period / dt)))
-        body = cfg.planning.navigation.teammate_body
-        log_every = max(1, int(round(cfg.log_period / dt)))
-        max_ticks = int(round(cfg.max_time / dt))
         bar = _progress(progress)
         wall0 = time.perf_counter()
         try:
             tick = 0
-            while tick < max_ticks:
-                if tick % plan_every == 0:
-                    self._plan()
-                    if self._finished():
-                        break
-                cmds = np.zeros((sim.n, 2))
-                for i in range(sim.n):
-                    pose = sim.world.pose(i)
-                    points, mates = sim.scans[i].control_points(body)
-                    cmds[i] = self.planners[i].control(
-                        (pose[0], pose[1], pose[3]),
-                        points,
-                        dt,
-                        teammate_xy=mates,
-                        tilt=sim.world.tilt(i),
-                    )
-                sim.tick(cmds)
-                tick += 1
-                if rec is not None:  # robots that tipped over in this tick
-                    for i in np.flatnonzero(sim.tipped_at == sim.time):
-                        rec.log_event(f"robot{i} tipped over at t={sim.tipped_at[i]:.1f} s", "WARN")
-                if rec is not None or tick % log_every == 0:
-                    t0 = time.perf_counter()
-                    self._log(tick, rec, log, full=tick % log_every == 0)
-                    sim.timers.add("logging", time.perf_counter() - t0)
-                if bar is not None and tick % log_every == 0:
-                    spent = (
-                        100
-                        * sum(min(e.used, e.budget) for e in sim.energy)
-                        / (sum(e.budget for e in sim.energy))
-                    )
-                    bar.update(int(spent) - bar.n)
-                    bar.set_postfix(cov=f"{100 * sim.team_coverage():.1f}%", t=f"{sim.time:.0f}s")
+            while tick < self.max_ticks:
+                self._plan()
+                if self.finished():
+                    break
+                tick = self.drive(tick, rec, log, bar)
             summary = self.summary(time.perf_counter() - wall0)
             if rec is not None:
                 rec.log_event(f"trial finished: coverage {summary['team_coverage']:.1f}%")
@@ -342,6 +332,47 @@ class Trial:
             if rec is not None:
                 rec.close()
         return summary
+
+    def drive(
+        self, tick: int, rec: Any = None, log: MetricsLog | None = None, bar: Any = None
+    ) -> int:
+        """Simulate from control tick `tick` to the next planning cycle (or `max_ticks`):
+        each robot's planner steers, the team moves, and the recording, metrics log and
+        progress bar (each optional) observe. Return the tick reached."""
+        cfg, sim = self.cfg, self.sim
+        body = cfg.planning.navigation.teammate_body
+        log_every = max(1, int(round(cfg.log_period / self.dt)))
+        stop = min(self.max_ticks, tick + self.plan_every)
+        while tick < stop:
+            cmds = np.zeros((sim.n, 2))
+            for i in range(sim.n):
+                pose = sim.world.pose(i)
+                points, mates = sim.scans[i].control_points(body)
+                cmds[i] = self.planners[i].control(
+                    (pose[0], pose[1], pose[3]),
+                    points,
+                    self.dt,
+                    teammate_xy=mates,
+                    tilt=sim.world.tilt(i),
+                )
+            sim.tick(cmds)
+            tick += 1
+            if rec is not None:  # robots that tipped over in this tick
+                for i in np.flatnonzero(sim.tipped_at == sim.time):
+                    rec.log_event(f"robot{i} tipped over at t={sim.tipped_at[i]:.1f} s", "WARN")
+            if log is not None and (rec is not None or tick % log_every == 0):
+                t0 = time.perf_counter()
+                self._log(tick, rec, log, full=tick % log_every == 0)
+                sim.timers.add("logging", time.perf_counter() - t0)
+            if bar is not None and tick % log_every == 0:
+                spent = (
+                    100
+                    * sum(min(e.used, e.budget) for e in sim.energy)
+                    / (sum(e.budget for e in sim.energy))
+                )
+                bar.update(int(spent) - bar.n)
+                bar.set_postfix(cov=f"{100 * sim.team_coverage():.1f}%", t=f"{sim.time:.0f}s")
+        return tick
 
     def _log(self, tick: int, rec, log: MetricsLog, full: bool) -> None:
         sim = self.sim
