@@ -57,3 +57,15 @@ def nearest_frontier(ctx: Context) -> Any:
 
     cfg = _config(ctx)
     return ExplorationPolicy(cfg, NearestFrontier(cfg))
+
+
+@component(
+    tier="experimental",
+    summary="explores nothing itself: drives to goals set from outside (fourcnet robot "
+    "--planner external, /robotK/goal_pose)",
+)
+def external(ctx: Context) -> Any:
+    """Goals from outside (planner.external)."""
+    from planner.external import ExternalGoals
+
+    return ExternalGoals(_config(ctx))
