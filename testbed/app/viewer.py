@@ -20,7 +20,6 @@ from testbed.core.signals import Terminated, exit_code, handle_sigterm
 
 RECORDING_NAME = "recording.rrd"  # file a trial writes into its run folder (DESIGN.md)
 DEFAULT_WEB_PORT = 9090  # HTTP port of the web viewer
-DEFAULT_GRPC_PORT = 9876  # gRPC port of rerun's own default (a spawned live viewer)
 STOP_TIMEOUT_S = 5.0  # seconds the viewer gets to exit on SIGTERM before SIGKILL
 LOOPBACK = "127.0.0.1"  # the web viewer is served to this machine only
 DISPLAY_VARS = ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")  # any one lets a window open
