@@ -8,7 +8,7 @@ the robot stack on the bridge both call it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any
 
@@ -116,6 +116,25 @@ class Belief:
         if self.confidence is None:
             return np.ones(self.shape)
         return 1.0 - np.clip(np.asarray(self.confidence, dtype=np.float64), 0.0, 1.0)
+
+    def gated(self, min_confidence: float) -> Belief:
+        """Return this belief with NPE's assumption on the unobserved cells whose confidence is
+        below `min_confidence`: the image holds the mean observed terrain value there (flat
+        free ground; 0.3 with nothing observed) and the obstacle probability 0. The same belief
+        when `min_confidence` is 0 or there is no confidence map."""
+        if min_confidence <= 0.0 or self.confidence is None:
+            return self
+        observed = np.asarray(self.observed, dtype=bool)
+        unsure = ~observed & (np.asarray(self.confidence) < min_confidence)
+        if not unsure.any():
+            return self
+        image = np.asarray(self.image, dtype=np.float32)
+        terrain = observed & (image <= OBSTACLE_THRESHOLD)
+        fill = float(image[terrain].mean()) if terrain.any() else 0.3
+        prob = self.obstacle_prob
+        if prob is not None:
+            prob = np.where(unsure, 0.0, prob).astype(np.asarray(prob).dtype)
+        return replace(self, image=np.where(unsure, np.float32(fill), image), obstacle_prob=prob)
 
     def info_density(self) -> np.ndarray:
         """Return the Eq. 16 integrand ``[H, W]``: traversability x uncertainty, 0 if observed."""

@@ -323,6 +323,21 @@ class NavigationConfig:
 
 
 @dataclass(frozen=True)
+class BeliefConfig:
+    """How far the planner trusts a prediction: where a predictor with a confidence map is
+    unsure, the belief falls back to NPE's assumption (the same for every planner)."""
+
+    min_confidence: float = 0.0
+    """Unobserved cells whose confidence is below this, in [0, 1], are believed as NPE
+    believes every unobserved cell: free, flat ground at the mean observed terrain height
+    (their predicted obstacle and height are dropped; their confidence is kept). 0 = use the
+    prediction everywhere. Predictors without a confidence map are not gated."""
+
+    def __post_init__(self) -> None:
+        _checker(self)("min_confidence", 0.0, 1.0)
+
+
+@dataclass(frozen=True)
 class PlannerConfig:
     """Parameters of one robot's exploration planner: the Eq. 1 energy model, goal utility,
     territories and navigation."""
@@ -341,6 +356,9 @@ class PlannerConfig:
 
     navigation: NavigationConfig = NavigationConfig()
     """A*, elastic band, tracking and the local guards."""
+
+    belief: BeliefConfig = BeliefConfig()
+    """Where a prediction is trusted and where the belief falls back to NPE's assumption."""
 
     def __post_init__(self) -> None:
         check = _checker(self)

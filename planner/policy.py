@@ -218,6 +218,7 @@ class ExplorationPolicy:
         cfg = self.config
         if self._gave_up:
             return None
+        belief = belief.gated(cfg.belief.min_confidence)
         robot_xy = np.asarray(pose_xy_yaw[:2], dtype=np.float64)
         if self._pending_abandon is not None and energy_left is not None:
             self._energy_abandoned += max(0.0, self._pending_abandon - float(energy_left))

@@ -84,7 +84,8 @@ def test_every_field_has_a_docstring_without_history():
 def test_a_trial_config_dict_round_trips_and_unknown_or_deleted_keys_are_named():
     cfg = config(robot_radius=0.2, territory="starts", lanes=False, custom_weights=(1, -1, -1))
     data = to_dict(cfg)
-    assert set(data) == {"distance_cost", "climb_cost", "utility", "territory", "navigation"}
+    assert set(data) == {"distance_cost", "climb_cost", "utility", "territory", "navigation",
+                         "belief"}
     assert from_dict(PlannerConfig, data) == cfg
     for gone in ("roll_guard", "potential_weight", "sliver_weight", "predicted_reach"):
         group = "navigation" if gone == "roll_guard" else "utility"

@@ -269,3 +269,34 @@ def test_lookahead_observed_none_steers_at_lookahead_only():
     _, omega = off.control((1.0, 1.0, 0.0), np.zeros((0, 2)))
     assert off._lookahead((1.0, 1.0, 0.0)) is None
     assert abs(omega) < 1e-6  # straight at the point 0.3 m ahead, before the corner
+
+
+def test_unsure_predicted_obstacles_fall_back_to_npe_and_sure_ones_stay():
+    from planner.config import BeliefConfig
+
+    observed = np.zeros((60, 60), dtype=bool)
+    observed[:, :30] = True
+    image = np.full((60, 60), 0.2, np.float32)
+    image[:, 40:42] = 1.0  # a predicted wall across the unobserved east
+    confidence = np.full((60, 60), 0.9, np.float32)
+    confidence[:30, 40:42] = 0.1  # unsure of its southern half
+    prob = np.where(image > 0.5, 0.95, 0.0).astype(np.float32)
+    belief = Belief(image, observed, RES, confidence=confidence, obstacle_prob=prob)
+    gated = belief.gated(0.5)
+    assert not gated.obstacles[:30, 40:42].any() and gated.obstacles[30:, 40:42].all()
+    assert_allclose(gated.image[:30, 40:42], 0.2, rtol=1e-6)  # NPE's fill: observed mean
+    assert (gated.obstacle_prob[:30, 40:42] == 0).all() and gated.confidence is confidence
+    assert np.array_equal(gated.image[:, :30], image[:, :30])  # observed cells untouched
+    assert belief.gated(0.0) is belief
+    assert Belief(image, observed, RES).gated(0.5).obstacles[:, 40:42].all()  # no CN: no gate
+    # The wall spans the world: east of it is unreachable on the prediction, and reachable
+    # through the unsure southern half on the gated belief.
+    from planner.belief import cost_field
+
+    cfg = PlannerConfig(belief=BeliefConfig(min_confidence=0.5))
+    east = (10, 50)
+    assert not np.isfinite(cost_field(belief, (10, 10), cfg, None).cost[east])
+    assert np.isfinite(cost_field(gated, (10, 10), cfg, None).cost[east])
+    assert PLANNERS.make("paper", config=cfg).plan(belief, (1.0, 1.0, 0.0), 50.0) is not None
+    with pytest.raises(Exception, match="min_confidence"):
+        BeliefConfig(min_confidence=1.5)
