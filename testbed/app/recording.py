@@ -94,7 +94,7 @@ white = certain. **trajectories**: teammates' trails received over the radio (wh
 **plots**: energy used and left (Eq. 1 units) and distance (m) per robot; team energy used;
 team coverage, sweep limit, efficiency and overlap (%). Time: simulated seconds.
 """
-MAX_MESH_SIDE = 200  # terrain mesh vertices per side at most (even stride)
+MAX_MESH_SIDE = 100  # terrain mesh vertices per side at most: 15 m at 0.1 m is within 1 cm
 LABEL_COLOR = (235, 235, 235)  # text drawn over the maps
 NO_EXCHANGE = "no exchange yet"  # drawn on a trajectories map until a teammate's trail arrives
 PNG_KINDS = ("predicted", "confidence")  # maps stored PNG-compressed (lossless) in the .rrd
@@ -581,7 +581,14 @@ class TrialRecorder:
         )
         self._log("world/ground_truth", rr.Image(north_up(to_u8(grid.image()))), static=True)
         image, at, labels = colour_keys(grid.z_max)
-        self._log("keys/colours", rr.Image(image), static=True)
+        ok, png = cv2.imencode(".png", np.ascontiguousarray(image[..., ::-1]))  # RGB -> BGR
+        if not ok:
+            raise RuntimeError("OpenCV failed to encode the colour keys as PNG")
+        self._log(
+            "keys/colours",
+            rr.EncodedImage(contents=png.tobytes(), media_type="image/png"),
+            static=True,
+        )
         self._log(
             "keys/colours/labels",
             rr.Points2D(at, radii=0.0, labels=labels, colors=(220, 220, 220), show_labels=True),
