@@ -68,9 +68,13 @@ class RobotArgs:
     predictor: str | None = None
     """Override the served trial's predictor (a name as in `fourcnet run --predictor`)."""
     planner: str | None = None
-    """Override the served trial's planner (a name as in `fourcnet run --planner`)."""
+    """Override the served trial's planner (a name as in `fourcnet run --planner`); external:
+    map and predict, and drive to the goals of /robotK/goal_pose."""
     plan_period: float | None = None
     """Override the served trial's planning period (s)."""
+    map_rate: float = 1.0
+    """Maps per simulated second on /robotK/map, predicted_map, confidence and grid_map
+    (each only while subscribed); 0: none."""
     summary: Path | None = None
     """Also write the summary JSON to this file."""
     verbose: Annotated[bool, tyro.conf.arg(aliases=("-v",))] = False
@@ -133,9 +137,11 @@ def print_serve_summary(summary: dict[str, Any]) -> None:
 
 def main_serve(argv: list[str], prog: str = "fourcnet serve") -> int:
     """Run ``fourcnet serve``; return the exit code."""
+    from testbed.app.bridge.config import register_external_planner
     from testbed.app.bridge.server import BridgeServer
     from testbed.app.run_cli import parse_trial_args
 
+    register_external_planner()
     args, cfg = parse_trial_args(ServeArgs, argv, prog, ServeArgs.__doc__)
     _logging(args.verbose)
     serve, net = args.serve, args.net
@@ -173,11 +179,19 @@ def main_robot(argv: list[str], prog: str = "fourcnet robot") -> int:
         stamped=not args.twist,
         config_timeout=args.config_timeout,
         plan_mode=args.plan_mode,
+        map_rate=args.map_rate,
     )
     summary = RobotStack(stack, args.net, overrides).run()
     _write_summary(args.summary, summary)
+    goals = summary.get("goals")
     print(
         f"robot{args.id}: map coverage {summary['coverage']:.1f}%, scans {summary['scans']}, "
         f"plans {summary['plans']}, trajectory messages {summary['trajectory_messages']}"
+        + (
+            f", goals {goals['goals_received']} ({goals['goals_reached']} reached, "
+            f"{goals['goals_unreachable']} unreachable)"
+            if goals
+            else ""
+        )
     )
     return 0

@@ -66,9 +66,24 @@ class StackConfig:
     """sync: plan inside the control loop (planning takes no simulated time, as in-process);
     async: plan in a thread while control follows the held path (Nav2-style); auto: sync
     when the bridge runs in lockstep, else async."""
+    map_rate: float = 1.0
+    """Maps per simulated second on /robotK/map, predicted_map, confidence and grid_map,
+    each sent only while a subscriber matches it; 0 declares none."""
 
     def __post_init__(self) -> None:
         n = type(self).__name__
         check_range(n, "robot_id", self.robot_id, 0, 31)
+        check_range(n, "map_rate", self.map_rate, 0.0, 100.0)
         check_range(n, "config_timeout", self.config_timeout, 0.0, 3600.0, lo_open=True)
         check_choice(n, "plan_mode", self.plan_mode, ("auto", "sync", "async"))
+
+
+def register_external_planner() -> None:
+    """Make the ``external`` planner (`planner.catalog.external`) known in this process
+    where the installed package's entry points do not list it."""
+    from planner.registry import PLANNERS
+
+    if "external" not in PLANNERS.names():
+        from planner.catalog import external
+
+        PLANNERS.register("external", external, "experimental", external.fourcnet_summary)

@@ -27,7 +27,26 @@ TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 PATH = "nav_msgs/msg/Path"
 POINT = "geometry_msgs/msg/PointStamped"
 STRING = "std_msgs/msg/String"
+OCCUPANCY = "nav_msgs/msg/OccupancyGrid"
+POSE = "geometry_msgs/msg/PoseStamped"
+GRID_MAP = "grid_map_msgs/msg/GridMap"
+GRID_MAP_INFO = "grid_map_msgs/msg/GridMapInfo"
 ALL_TYPES = (CLOCK, SCAN, ODOM, GPS, BATTERY, TF, TWIST, TWIST_STAMPED, PATH, POINT, STRING)
+MAP_TYPES = (OCCUPANCY, GRID_MAP, POSE)
+"""The robot stack's map outputs and its goal input (`testbed.app.bridge.robot`)."""
+
+# grid_map_msgs (ANYbotics/grid_map, its ROS 2 Jazzy release 2.2): not in rosbags' store, so
+# registered from their .msg text (comments dropped: they do not enter the type hash).
+GRID_MAP_MSGS = {
+    GRID_MAP_INFO: (
+        "float64 resolution\nfloat64 length_x\nfloat64 length_y\ngeometry_msgs/Pose pose\n"
+    ),
+    GRID_MAP: (
+        "std_msgs/Header header\nGridMapInfo info\nstring[] layers\nstring[] basic_layers\n"
+        "std_msgs/Float32MultiArray[] data\nuint16 outer_start_index\n"
+        "uint16 inner_start_index\n"
+    ),
+}
 
 # WGS 84 ellipsoid (NavSatFix latitude/longitude are WGS 84).
 _A = 6378137.0  # m, semi-major axis
@@ -40,10 +59,16 @@ class MessageError(ValueError):
 
 @cache
 def typestore() -> Any:
-    """Return rosbags' ROS 2 Jazzy typestore (message classes, CDR, hashes)."""
-    from rosbags.typesys import Stores, get_typestore
+    """Return rosbags' ROS 2 Jazzy typestore (message classes, CDR, hashes), with
+    grid_map_msgs registered (`GRID_MAP_MSGS`)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    return get_typestore(Stores.ROS2_JAZZY)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for name, text in GRID_MAP_MSGS.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
 
 
 @cache
@@ -338,3 +363,104 @@ def command(msg: Any) -> tuple[float, float]:
 def string(text: str) -> Any:
     """Return ``std_msgs/String`` of ``text``."""
     return _cls(STRING)(data=text)
+
+
+# ----------------------------------------------------------------------------- maps, goals
+def occupancy(observed: np.ndarray | None, obstacles: np.ndarray) -> np.ndarray:
+    """Return int8 ``[H, W]`` occupancy of map_server's convention: 100 obstacle, 0 free,
+    -1 unknown (cells outside ``observed``; None: every cell known)."""
+    occ = np.where(np.asarray(obstacles, dtype=bool), 100, 0).astype(np.int8)
+    if observed is not None:
+        occ[~np.asarray(observed, dtype=bool)] = -1
+    return occ
+
+
+def occupancy_grid(
+    t: float, frame_id: str, cells: np.ndarray, resolution: float, origin: tuple[float, float]
+) -> Any:
+    """Return ``nav_msgs/OccupancyGrid`` of int8 ``cells`` ``[H, W]`` (row = y, col = x, row 0
+    at ``origin``, the grid's lower-left corner in m), ``resolution`` m per cell."""
+    cells = np.asarray(cells, dtype=np.int8)
+    h, w = cells.shape
+    pose = _cls("geometry_msgs/msg/Pose")(
+        position=_cls("geometry_msgs/msg/Point")(x=float(origin[0]), y=float(origin[1]), z=0.0),
+        orientation=_quat(np.array([1.0, 0.0, 0.0, 0.0])),
+    )
+    info = _cls("nav_msgs/msg/MapMetaData")(
+        map_load_time=to_time(t), resolution=float(resolution), width=w, height=h, origin=pose
+    )
+    return _cls(OCCUPANCY)(header=header(t, frame_id), info=info, data=cells.ravel().copy())
+
+
+def occupancy_cells(msg: Any) -> np.ndarray:
+    """Return the int8 ``[height, width]`` cells of a ``nav_msgs/OccupancyGrid``."""
+    return np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+
+
+def grid_map(
+    t: float,
+    frame_id: str,
+    layers: dict[str, np.ndarray],
+    resolution: float,
+    origin: tuple[float, float],
+) -> Any:
+    """Return ``grid_map_msgs/GridMap`` of float ``[H, W]`` layers on our grid (row = y,
+    col = x, lower-left corner ``origin``).
+
+    grid_map stores a layer as an Eigen column-major matrix whose index (i, j) runs along -x
+    and -y from the corner of largest x and y, so the data is the grid turned by 180 degrees
+    (``cells[::-1, ::-1]``) in C order, labelled ``column_index`` (H columns) then
+    ``row_index`` (W rows), as grid_map_ros writes it."""
+    arrays = [np.asarray(a, dtype=np.float32) for a in layers.values()]
+    h, w = arrays[0].shape
+    dim = _cls("std_msgs/msg/MultiArrayDimension")
+    layout = _cls("std_msgs/msg/MultiArrayLayout")(
+        dim=[
+            dim(label="column_index", size=h, stride=h * w),
+            dim(label="row_index", size=w, stride=w),
+        ],
+        data_offset=0,
+    )
+    data = [
+        _cls("std_msgs/msg/Float32MultiArray")(layout=layout, data=a[::-1, ::-1].ravel().copy())
+        for a in arrays
+    ]
+    centre = _cls("geometry_msgs/msg/Pose")(
+        position=_cls("geometry_msgs/msg/Point")(
+            x=float(origin[0]) + w * resolution / 2, y=float(origin[1]) + h * resolution / 2, z=0.0
+        ),
+        orientation=_quat(np.array([1.0, 0.0, 0.0, 0.0])),
+    )
+    info = _cls(GRID_MAP_INFO)(
+        resolution=float(resolution), length_x=w * resolution, length_y=h * resolution, pose=centre
+    )
+    return _cls(GRID_MAP)(
+        header=header(t, frame_id),
+        info=info,
+        layers=list(layers),
+        basic_layers=[],
+        data=data,
+        outer_start_index=0,
+        inner_start_index=0,
+    )
+
+
+def grid_map_layers(msg: Any) -> dict[str, np.ndarray]:
+    """Return the float32 ``[H, W]`` layers (row = y, col = x) of a column-major
+    ``grid_map_msgs/GridMap`` (the inverse of `grid_map`)."""
+    out = {}
+    for name, arr in zip(msg.layers, msg.data, strict=True):
+        cols, rows = arr.layout.dim[0].size, arr.layout.dim[1].size
+        if arr.layout.dim[0].label != "column_index":
+            raise MessageError(f"GridMap layer {name!r}: only column-major layers are read")
+        out[name] = np.asarray(arr.data, dtype=np.float32).reshape(cols, rows)[::-1, ::-1]
+    return out
+
+
+def pose_stamped(t: float, frame_id: str, x: float, y: float, yaw: float = 0.0) -> Any:
+    """Return ``geometry_msgs/PoseStamped`` at ``(x, y)`` m heading ``yaw`` rad."""
+    pose = _cls("geometry_msgs/msg/Pose")(
+        position=_cls("geometry_msgs/msg/Point")(x=float(x), y=float(y), z=0.0),
+        orientation=_quat(np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])),
+    )
+    return _cls(POSE)(header=header(t, frame_id), pose=pose)

@@ -10,6 +10,12 @@ configured predictor, plans and follows with the configured planner (`planner.ba
 built as the trial builds it: `testbed.app.trial.make_planner`), and sends
 ``cmd_vel`` (TwistStamped, stamped with the scan it answers) and its ``position``.
 
+While someone subscribes it publishes its maps (`MAP_TOPICS`, latched as map_server's) every
+``1 / map_rate`` simulated seconds: the observed map, the latest planning cycle's prediction
+and confidence as ``nav_msgs/OccupancyGrid`` and all of them as one ``grid_map_msgs/GridMap``.
+With the ``external`` planner (`planner.external.ExternalGoals`) it drives to the goals of
+``goal_pose`` (``geometry_msgs/PoseStamped``) and reports each goal's end on ``goal_status``.
+
 The map's height channel is the testbed's stand-in for 3D height mapping, which a 2D scan
 cannot carry: the stack regenerates the terrain elevation from the trial config and seed,
 exactly the values the in-process mapper reads. Observed cells and obstacles come only from
@@ -30,15 +36,28 @@ from typing import Any
 import numpy as np
 
 from testbed.app.bridge import keys, messages
-from testbed.app.bridge.config import StackConfig
+from testbed.app.bridge.config import StackConfig, register_external_planner
 from testbed.app.bridge.server import CONFIG_TOPIC, QOS_DEFAULT, SERVER_NODE, percentiles
 from testbed.app.bridge.transport import Context, NetConfig, Node, Received
 from testbed.core.config import ConfigError, from_dict, merge
+from testbed.core.maps import OBSTACLE_HEIGHT
 from testbed.world.comms import rasterize_points
 from testbed.world.lidar import HIT_NONE, HIT_OBSTACLE, LaserScan, ScanFrame
 from testbed.world.physics import tilt_of
 
 log = logging.getLogger("fourcnet.bridge")
+
+MAP_TOPICS = {
+    "map": messages.OCCUPANCY,
+    "predicted_map": messages.OCCUPANCY,
+    "confidence": messages.OCCUPANCY,
+    "grid_map": messages.GRID_MAP,
+}
+"""The stack's map outputs under /robotK and their types."""
+GRID_MAP_LAYERS = ("elevation", "observed", "predicted", "confidence")
+QOS_MAP = keys.QoS(durability="transient_local", depth=1)  # map_server's: reliable, latched
+MAP_FRAME = "map"
+"""The frame of maps, goals and trajectories: the world frame (the same as robotK/odom)."""
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -150,6 +169,22 @@ class RobotStack:
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="planning")
         self._scan_latency: list[int] = []
         self._cmd_compute: list[float] = []
+        self._belief: tuple[float, Any] | None = None  # (stamp s, Belief) of the latest plan
+        self.map_pubs: dict[str, Any] = {}
+        self._map_next: dict[str, float] = {}
+        self._map_matched: dict[str, bool] = {}
+        self.maps_published = {t: 0 for t in MAP_TOPICS}
+        self.last_map: dict[str, Any] | None = None
+        self.external = False
+        self._incoming_goals: queue.Queue = queue.Queue()
+        self._goal: tuple[int, tuple[float, float]] | None = None  # latest accepted (id, xy)
+        self._goal_ids = 0
+        self._goal_energy: dict[int, float | None] = {}
+        self._goals_announced: set[int] = set()
+        self._goals_ended: set[int] = set()
+        self._plan_now = False
+        self.goal_log: list[dict[str, Any]] = []
+        """Every goal_status published, in order."""
         self.ctx.watch(self._on_graph)
         self.node.subscription(CONFIG_TOPIC, {messages.STRING: self._on_config}, QOS_DEFAULT)
 
@@ -225,6 +260,7 @@ class RobotStack:
                 "pass --connect"
             )
         assert self._config is not None
+        register_external_planner()
         data = merge(self._config["config"], self.overrides)
         self.cfg = cfg = from_dict(TrialConfig, data)
         if self.stack.robot_id >= cfg.robots:
@@ -244,6 +280,7 @@ class RobotStack:
             cfg.predictor, self.grid, resolution=self.grid.resolution, seed=cfg.seed
         )
         self.policy = make_planner(cfg, self.grid.resolution, self.stack.robot_id)
+        self.external = callable(getattr(self.policy, "set_goal", None))
         mode = self.stack.plan_mode
         self.sync_planning = mode == "sync" or (mode == "auto" and self._config.get("lockstep"))
         self.angles = cfg.sim.world.lidar.angles
@@ -265,6 +302,14 @@ class RobotStack:
             },
             {"tf": keys.QoS(depth=100), "scan": keys.QoS(depth=5)},
         )
+        if self.stack.map_rate > 0:
+            for topic, rtype in MAP_TOPICS.items():
+                self.map_pubs[topic] = node.publisher(topic, rtype, QOS_MAP)
+                self._map_next[topic] = -np.inf
+                self._map_matched[topic] = False
+        if self.external:
+            self.pub_goal_status = node.publisher("goal_status", messages.STRING, qos)
+            node.subscription("goal_pose", {messages.POSE: self._on_goal}, qos)
         # Declared last: the bridge takes this publisher's token as "the stack is ready".
         ctype = messages.TWIST_STAMPED if self.stack.stamped else messages.TWIST
         self.pub_cmd = node.publisher("cmd_vel", ctype, qos)
@@ -302,15 +347,23 @@ class RobotStack:
                 odom = self._odom_at(stamp)
                 pose = self._pose(odom)
                 left = self._energy_at(stamp)
-                if tick >= next_plan:
+                t = messages.seconds(msg.header.stamp)
+                if self.external:
+                    self._take_goals(left)
+                due = tick >= next_plan
+                if due:
                     next_plan = (tick // self.plan_every + 1) * self.plan_every
-                    self._start_plan(pose, left)
+                # A new goal is planned at once (when no draft is still planning).
+                if due or (self._plan_now and (self.sync_planning or self._planning is None)):
+                    self._plan_now = False
+                    self._start_plan(pose, left, t)
                 if self._planning is not None and self._planning.done():
                     self.policy = self._planning.result()  # re-raises a planner error
                     self._planning = None
+                    if self.external:
+                        self._sync_goal()
                 points, mates = frame.control_points(self.cfg.planning.navigation.teammate_body)
                 v, w = self.policy.control(pose, points, self.dt, teammate_xy=mates, tilt=tilt)
-                t = messages.seconds(msg.header.stamp)
                 if self.stack.stamped:
                     self.pub_cmd.publish(
                         messages.twist_stamped(t, f"{self.ns[1:]}/base_link", v, w)
@@ -318,6 +371,10 @@ class RobotStack:
                 else:
                     self.pub_cmd.publish(messages.twist(v, w))
                 self._cmd_compute.append(time.perf_counter() - t0)
+                if self.external:
+                    self._goal_events(t, left, pose)
+                if self.map_pubs:
+                    self._publish_maps(t)
             return self.summary()
         finally:
             self._pool.shutdown(wait=True, cancel_futures=True)
@@ -378,11 +435,15 @@ class RobotStack:
         )
         policy.control(centre, np.zeros((0, 2)), self.dt)
         self.stats["plans"] = 0
+        self._belief = None
         self._plan_time.clear()
 
-    def _start_plan(self, pose: tuple[float, float, float], energy_left: float | None) -> None:
+    def _start_plan(
+        self, pose: tuple[float, float, float], energy_left: float | None, stamp: float
+    ) -> None:
         """Plan now (synchronous) or hand a snapshot to the planning thread (asynchronous);
-        a cycle due while the previous one still runs is skipped."""
+        a cycle due while the previous one still runs is skipped. ``stamp`` (s) is the
+        scan's: the time of the map the plan reads."""
         if not self.sync_planning and self._planning is not None:
             self.stats["plans_skipped"] += 1
             return
@@ -391,13 +452,13 @@ class RobotStack:
         with self._lock:
             traj = self.trajectories.copy()
         if self.sync_planning:
-            self._plan(self.policy, obs, mask, traj, pose, energy_left)
+            self._plan(self.policy, obs, mask, traj, pose, energy_left, stamp)
         else:
             # The draft is planned on the side while control follows the held path; its
             # control state (stuck timer, band) resumes from the snapshot when swapped in.
             draft = copy.deepcopy(self.policy)
             self._planning = self._pool.submit(
-                self._plan, draft, obs, mask, traj, pose, energy_left
+                self._plan, draft, obs, mask, traj, pose, energy_left, stamp
             )
 
     def _plan(
@@ -408,13 +469,18 @@ class RobotStack:
         traj: np.ndarray,
         pose: tuple[float, float, float],
         energy_left: float | None,
+        stamp: float | None = None,
     ) -> Any:
-        """Return ``policy`` after one planning cycle on this robot's map and trajectories."""
+        """Return ``policy`` after one planning cycle on this robot's map and trajectories;
+        the belief is kept for the map topics unless ``stamp`` is None (a warm-up)."""
         from planner.belief import belief_from
 
         t0 = time.perf_counter()
         pred = self.predictor.predict(obs, mask, traj[None])
         belief = belief_from(pred, 0, self.grid, mask[0], traj)
+        if stamp is not None:
+            with self._lock:
+                self._belief = (stamp, belief)
         policy.plan(belief, pose, energy_left)
         self.stats["plans"] += 1
         self._plan_time.append(time.perf_counter() - t0)
@@ -432,4 +498,168 @@ class RobotStack:
             "plan_ms": percentiles(self._plan_time, 1e3),
             "planning": "sync" if getattr(self, "sync_planning", True) else "async",
             "rejected": {k: dict(v) for k, v in self.ctx.rejected.counts.items()},
+            "maps_published": {k: v for k, v in self.maps_published.items() if v},
+            # Stamp (sim s) and cell counts of the last /robotK/map sent (None: none sent).
+            "last_map": self.last_map,
+            "goals": (
+                {k: v for k, v in self.policy.stats().items() if k.startswith("goals_")}
+                if self.external
+                else None
+            ),
         }
+
+    # ------------------------------------------------------------------ maps
+    def _publish_maps(self, t: float) -> None:
+        """Publish each map topic that a subscriber matches and that is due (every
+        1 / map_rate simulated seconds, and at once for a subscriber that just appeared)."""
+        due = []
+        for topic, pub in self.map_pubs.items():
+            matched = pub.matched
+            if matched and (t >= self._map_next[topic] or not self._map_matched[topic]):
+                due.append(topic)
+            self._map_matched[topic] = matched
+        if not due:
+            return
+        with self._lock:
+            planned = self._belief
+        m = self.map
+        observed = m.observed
+        obstacles = m.obstacles & observed
+        res, origin = self.grid.resolution, self.grid.origin
+        for topic in due:
+            if topic == "map":
+                cells = messages.occupancy(observed, obstacles)
+                msg = messages.occupancy_grid(t, MAP_FRAME, cells, res, origin)
+                self.last_map = {
+                    "stamp": t - self.t0_ns * 1e-9,
+                    "free": int((cells == 0).sum()),
+                    "obstacle": int((cells == 100).sum()),
+                    "unknown": int((cells == -1).sum()),
+                }
+            elif planned is None:
+                continue  # no prediction yet: the first planning cycle brings one
+            elif topic == "predicted_map":
+                stamp, belief = planned
+                cells = messages.occupancy(None, belief.obstacles)
+                msg = messages.occupancy_grid(stamp, MAP_FRAME, cells, res, origin)
+            elif topic == "confidence":
+                stamp, belief = planned
+                cells = confidence_cells(belief)
+                msg = messages.occupancy_grid(stamp, MAP_FRAME, cells, res, origin)
+            else:
+                msg = messages.grid_map(t, MAP_FRAME, self._layers(planned[1]), res, origin)
+            self.map_pubs[topic].publish(msg)
+            self.maps_published[topic] += 1
+            self._map_next[topic] = t + 1.0 / self.stack.map_rate - 1e-6
+
+    def _layers(self, belief: Any) -> dict[str, np.ndarray]:
+        """Return the GridMap layers (`GRID_MAP_LAYERS`, float32 [H, W], NaN = no value)."""
+        m = self.map
+        nan = np.float32(np.nan)
+        seen = m.observed
+        elevation = np.where(m.obstacles, np.float32(OBSTACLE_HEIGHT), m.heights)
+        conf = belief.confidence
+        if conf is None:
+            confidence = np.where(belief.observed, np.float32(1.0), nan)
+        else:
+            confidence = np.asarray(conf, dtype=np.float32)
+        return {
+            "elevation": np.where(seen, elevation, nan),
+            "observed": np.where(seen, m.image(), nan),
+            "predicted": np.asarray(belief.image, dtype=np.float32),
+            "confidence": confidence,
+        }
+
+    # ------------------------------------------------------------------ goals
+    def _on_goal(self, msg: Any, info: Received) -> None:
+        """Queue a goal_pose for the control loop; reject (publish, count) a bad one."""
+        p = msg.pose.position
+        frame = msg.header.frame_id
+        frames = (MAP_FRAME, f"{self.ns[1:]}/odom")
+        xy = (float(p.x), float(p.y))
+        if frame not in frames:
+            why = f"frame {frame!r}: goals are in {frames[0]!r} (or {frames[1]!r}, the same)"
+        elif not all(np.isfinite(xy)):
+            why = f"non-finite position ({xy[0]}, {xy[1]})"
+        else:
+            self._incoming_goals.put(xy)
+            return
+        self._status(None, xy, "rejected", why, messages.seconds(msg.header.stamp))
+        raise messages.MessageError(f"goal_pose rejected: {why}")
+
+    def _take_goals(self, energy_left: float | None) -> None:
+        """Hand the goals that arrived to the planner (the newest replaces the others)."""
+        while True:
+            try:
+                xy = self._incoming_goals.get_nowait()
+            except queue.Empty:
+                return
+            self._goal_ids += 1
+            gid = self._goal_ids
+            self._goal = (gid, xy)
+            self._goal_energy[gid] = energy_left
+            self.policy.set_goal(xy, gid)
+            self._plan_now = True
+
+    def _sync_goal(self) -> None:
+        """Make a swapped-in draft (planned on a snapshot) drive to the latest goal, or to
+        none when that goal ended while the draft planned."""
+        held = self.policy.goal_id
+        if self._goal is not None and self._goal[0] not in self._goals_ended:
+            if held != self._goal[0]:
+                self.policy.set_goal(self._goal[1], self._goal[0])
+                self._plan_now = True
+        elif held is not None and held in self._goals_ended:
+            self.policy.cancel()
+
+    def _goal_events(self, t: float, energy_left: float | None, pose: Any) -> None:
+        """Publish the planner's new goal events once each (a draft repeats a snapshot's)."""
+        for ev in self.policy.pop_events():
+            if ev.goal_id in self._goals_ended:
+                continue
+            if ev.status == "active":
+                if ev.goal_id in self._goals_announced:
+                    continue
+                self._goals_announced.add(ev.goal_id)
+            else:
+                self._goals_ended.add(ev.goal_id)
+            at = self._goal_energy.get(ev.goal_id)
+            spent = None if at is None or energy_left is None else at - energy_left
+            gap = float(np.hypot(pose[0] - ev.xy[0], pose[1] - ev.xy[1]))
+            self._status(ev.goal_id, ev.xy, ev.status, ev.detail, t, spent, gap)
+
+    def _status(
+        self,
+        goal_id: int | None,
+        xy: tuple[float, float],
+        status: str,
+        detail: str,
+        t: float,
+        energy: float | None = None,
+        distance: float | None = None,
+    ) -> None:
+        """Publish one goal_status (JSON in a std_msgs/String, `docs/bridge.md`)."""
+        finite = lambda v: float(v) if v is not None and np.isfinite(v) else None  # noqa: E731
+        record = {
+            "id": goal_id,
+            "status": status,
+            "x": finite(xy[0]),
+            "y": finite(xy[1]),
+            "stamp": t,
+            "energy_spent": finite(energy),
+            "distance": finite(distance),
+            "detail": detail,
+        }
+        self.goal_log.append(record)
+        self.pub_goal_status.publish(messages.string(json.dumps(record)))
+        if status != "active":
+            log.info("robot%d goal %s %s %s", self.stack.robot_id, goal_id, status, detail)
+
+
+def confidence_cells(belief: Any) -> np.ndarray:
+    """Return the int8 confidence grid of a belief: 0-100 (rounded percent); without a
+    confidence, 100 on observed cells and -1 (unknown) elsewhere."""
+    if belief.confidence is None:
+        return np.where(np.asarray(belief.observed, dtype=bool), 100, -1).astype(np.int8)
+    c = np.clip(np.asarray(belief.confidence, dtype=np.float64), 0.0, 1.0)
+    return np.rint(100 * c).astype(np.int8)

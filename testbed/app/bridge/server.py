@@ -48,6 +48,21 @@ QOS_DEFAULT = keys.QoS(depth=10)
 # command beyond them is clipped, never passed on to the wheels or the energy check.
 MAX_SPEED = JACKAL_MAX_SPEED
 MAX_YAW_RATE = JACKAL_MAX_YAW_RATE
+RECORDED_STACK_TOPICS = {
+    "map": messages.OCCUPANCY,
+    "predicted_map": messages.OCCUPANCY,
+    "confidence": messages.OCCUPANCY,
+    "grid_map": messages.GRID_MAP,
+    "goal_pose": messages.POSE,
+    "goal_status": messages.STRING,
+}
+"""Topics between a robot's stack and others that ``--mcap`` subscribes to and records."""
+QOS_RECORD = keys.QoS(depth=1)
+RECORD_MAX_BYTES = 64 << 20  # a 15 x 15 m GridMap of four layers is 0.8 MB
+
+
+def _record_only(msg: Any, info: Received) -> None:
+    """Accept a message to be recorded (`Subscription` writes it to the MCAP file)."""
 
 
 def clip_command(v: float, w: float) -> tuple[float, float, bool]:
@@ -183,6 +198,15 @@ class BridgeServer:
             self.subs.append(
                 node.subscription("position", {messages.POINT: on_pos}, QOS_DEFAULT, mb)
             )
+            if self.recorder is not None:
+                # What the robot's stack publishes for others (maps, goal status) and what
+                # others send it (goals) is recorded too: the handler has nothing to do.
+                for topic, rtype in RECORDED_STACK_TOPICS.items():
+                    self.subs.append(
+                        node.subscription(
+                            topic, {rtype: _record_only}, QOS_RECORD, RECORD_MAX_BYTES
+                        )
+                    )
             site = w.physics.bind(r.lidar_site)
             self._lidar_tf.append((np.array(site.pos, float), np.array(site.quat, float)))
         self.ctx.watch(self._on_graph)

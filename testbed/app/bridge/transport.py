@@ -263,8 +263,7 @@ class Publisher:
         token_key = self.token.keyexpr()
         self.gid = keys.gid_of(token_key)
         best_effort = qos.reliability == "best_effort"
-        self._pub = ctx.session.declare_publisher(
-            self.key,
+        options = dict(
             # rmw_zenoh blocks only for keep_all; a free-running server must never stall on a
             # slow subscriber, so it drops when the queue is full (lockstep blocks).
             congestion_control=(
@@ -276,11 +275,46 @@ class Publisher:
             if best_effort
             else zenoh.Reliability.RELIABLE,
         )
+        if qos.durability == "transient_local":
+            # As rmw_zenoh declares a transient-local publisher: zenoh-ext's advanced publisher
+            # caching the last `depth` samples for late joiners' history queries, detectable
+            # through its liveliness token, with sample-miss detection when reliable.
+            import zenoh.ext as zext
+
+            self._pub = zext.declare_advanced_publisher(
+                ctx.session,
+                self.key,
+                cache=zext.CacheConfig(max_samples=max(1, qos.depth)),
+                publisher_detection=True,
+                sample_miss_detection=(
+                    None if best_effort else zext.MissDetectionConfig(sporadic_heartbeat=1.0)
+                ),
+                **options,
+            )
+        else:
+            self._pub = ctx.session.declare_publisher(self.key, **options)
         ctx._undeclare.append(self._pub)
+        self._probe: Any = None
         ctx._undeclare.append(ctx.session.liveliness().declare_token(token_key))
         self._lock = threading.Lock()
         self.sequence = 0
         self.bytes_sent = 0
+
+    @property
+    def matched(self) -> bool:
+        """Return whether a subscriber of another session matches this topic's key.
+
+        A plain publisher on the same key that never puts and reaches only remote sessions
+        answers (the advanced publisher has no matching status in Python, and a stack's own
+        namespace-wide subscription must not count)."""
+        import zenoh
+
+        if self._probe is None:
+            self._probe = self.ctx.session.declare_publisher(
+                self.key, allowed_destination=zenoh.Locality.REMOTE
+            )
+            self.ctx._undeclare.append(self._probe)
+        return bool(self._probe.matching_status.matching)
 
     def publish(self, msg: Any) -> bytes:
         """Serialize and send ``msg``; return its CDR bytes."""
