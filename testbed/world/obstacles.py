@@ -50,7 +50,7 @@ class ObstacleConfig:
     and outcrop are the `rocky` data family's shapes, held out from training), ring (a round
     raised bed around a pocket, one opening), vines (parallel rows of thin posts, too close
     for a robot to pass and open to LiDAR, with aisles between them; ring and vines are in
-    no data family: the `ring-vines` world is held out from training)."""
+    no data family: the `ring-vines` and `hedge-rings` worlds are held out from training)."""
     shares: tuple[float, ...] = ()
     """Share of the target area per entry of kinds (same length, >= 0, not all 0; normalised):
     kinds are then placed one after another in the listed order, each up to its share (a kind

@@ -229,7 +229,7 @@ def test_vine_rows_block_a_robot_but_leave_gaps_for_lidar():
         assert min(along) >= 0.05 and max(along) <= 0.25, (seed, min(along), max(along))
 
 
-@pytest.mark.parametrize("world", ["ring-vines", "ridge-rooms"])
+@pytest.mark.parametrize("world", ["ring-vines", "ridge-rooms", "hedge-rings"])
 def test_held_out_worlds_are_deterministic_and_reachable(world):
     cfg = trial_config({"world": world})
     a = generate_terrain(cfg.terrain, 2).grid.obstacles
