@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.fourcnet-installed
 TORCH ?= torch==2.13.0
 
-.PHONY: demo test install lint clean
+.PHONY: demo test install lint clean screenshots
 
 demo: $(STAMP)
 	$(VENV)/bin/fourcnet run
@@ -17,6 +17,12 @@ test: $(STAMP)
 	$(VENV)/bin/pytest
 
 install: $(STAMP)
+
+# Web-viewer screenshots docs/figures/viewer_{default,hilly4}.png, each checked to show the
+# viewer with its maps (headless Chromium from Debian's packages, installed when missing).
+screenshots: $(STAMP)
+	@command -v chromium >/dev/null 2>&1 || test -x /usr/bin/chromium || { S=$$([ "$$(id -u)" = 0 ] || echo sudo); $$S apt-get update && $$S apt-get install -y chromium; }
+	$(PY) tools/screenshots.py
 
 PLUGIN := examples/plugin
 

@@ -20,7 +20,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README_MAX_LINES = 200
-DOCS_MAX_LINES = 1500
+DOCS_MAX_LINES = 1800  # eight guides (results, training, extending, architecture, bridge,
+#                       reliability, worlds, viewer) and the envs page
 PACKAGES = ("testbed", "planner", "predictor", "experiments", "examples")
 
 NARRATIVE = [
