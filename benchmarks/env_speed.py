@@ -1,0 +1,152 @@
+"""RL environment speed: agent-decisions per second, and the env's overhead over a trial.
+
+    python -m benchmarks.env_speed [--reps 3] [--out benchmarks/out/env_speed.json]
+
+On the 15 x 15 m ``sparse`` world with 3 robots, medium budget, the ``paper`` planner and
+each of ``npe`` and ``4cnet``:
+
+- decisions/s of ``fourcnet/Explore-v0`` (3 agents, in-process), and of
+  ``fourcnet/ExploreSingle-v0`` as 1 env and as 2 async envs (``gymnasium.make_vec``,
+  1 agent each, teammates on the planner), every agent taking the utility baseline's action;
+- the overhead of the env driven by the utility policy (same seed, hence the same trial)
+  over ``Trial.run`` of the same config without a recording, as ``fourcnet run --no-record``
+  runs it: the median wall time of `--reps` interleaved runs of each, world building
+  included in both; and over the trial's own steps without that log (``bare``), which is
+  the env's own cost (observations, the split planning cycle).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+
+from testbed.app.envs import SINGLE_ID
+from testbed.app.envs.explore import ExploreEnv
+from testbed.app.envs.policies import UtilityPolicy
+from testbed.app.trial import Trial
+from testbed.core.runio import write_json_atomic
+
+SEED = 0
+
+
+def config(predictor: str) -> dict:
+    """Return the benchmark's trial fields."""
+    return {"world": "sparse", "terrain": {"size": [15, 15]}, "robots": 3,
+            "predictor": predictor, "planner": "paper", "seed": SEED}
+
+
+def env_episode(env: ExploreEnv, policy: UtilityPolicy, seed: int) -> tuple[float, int, float]:
+    """Return (wall s including reset, agent-decisions, team coverage) of one episode."""
+    t0 = time.perf_counter()
+    obs, _ = env.reset(seed=seed)
+    decisions = 0
+    while env.agents:
+        decisions += len(env.agents)
+        obs, *_ = env.step({a: policy(obs[a]) for a in env.agents})
+    return time.perf_counter() - t0, decisions, env.summary["team_coverage"]
+
+
+def trial_run(env: ExploreEnv, seed: int, folder: Path) -> tuple[float, float]:
+    """Return (wall s including construction, team coverage) of the same trial."""
+    cfg = dataclasses.replace(env.trial_config, seed=seed)
+    t0 = time.perf_counter()
+    summary = Trial(cfg, folder).run(overwrite=True)
+    return time.perf_counter() - t0, summary["team_coverage"]
+
+
+def bare_loop(env: ExploreEnv, seed: int) -> float:
+    """Return the wall s of the trial's own steps (construction, plan, drive) without the
+    metrics log and run folder that `Trial.run` writes: the env's work minus its own."""
+    cfg = dataclasses.replace(env.trial_config, seed=seed)
+    t0 = time.perf_counter()
+    trial = Trial(cfg)
+    tick = 0
+    while tick < trial.max_ticks:
+        trial._plan()
+        if trial.finished():
+            break
+        tick = trial.drive(tick)
+    trial.sim.close()
+    return time.perf_counter() - t0
+
+
+def vector_rate(predictor: str, num_envs: int, steps: int) -> float:
+    """Return decisions/s of `num_envs` ExploreSingle-v0 envs (async when more than one)."""
+    mode = "async" if num_envs > 1 else "sync"
+    vec = gymnasium.make_vec(SINGLE_ID, num_envs=num_envs, vectorization_mode=mode,
+                             config=config(predictor))
+    policy = UtilityPolicy()
+    obs, _ = vec.reset(seed=list(range(num_envs)))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        acts = [policy({k: v[j] for k, v in obs.items()}) for j in range(num_envs)]
+        obs, *_ = vec.step(np.asarray(acts))
+    rate = num_envs * steps / (time.perf_counter() - t0)
+    vec.close()
+    return rate
+
+
+def measure(predictor: str, reps: int, steps: int) -> dict[str, float]:
+    """Return the figures of one predictor."""
+    env = ExploreEnv(config(predictor))
+    policy = UtilityPolicy(env.trial_config.planning)
+    env_episode(env, policy, SEED)  # warm caches (terrain, weights) for both sides
+    env_walls, trial_walls, bare_walls, decisions = [], [], [], 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(reps):
+            w, decisions, cov_env = env_episode(env, policy, SEED)
+            env_walls.append(w)
+            w, cov_trial = trial_run(env, SEED, Path(tmp))
+            trial_walls.append(w)
+            bare_walls.append(bare_loop(env, SEED))
+            if cov_env != cov_trial:
+                raise SystemExit(f"{predictor}: env coverage {cov_env} != trial {cov_trial}")
+    env.close()
+    env_wall, trial_wall = float(np.median(env_walls)), float(np.median(trial_walls))
+    bare_wall = float(np.median(bare_walls))
+    return {
+        "parallel_decisions_per_s": decisions / env_wall,
+        "single_1env_decisions_per_s": vector_rate(predictor, 1, steps),
+        "single_2async_decisions_per_s": vector_rate(predictor, 2, steps),
+        "env_wall_s": env_wall,
+        "trial_wall_s": trial_wall,
+        "bare_wall_s": bare_wall,
+        "overhead_pct": 100.0 * (env_wall / trial_wall - 1.0),
+        "overhead_vs_bare_pct": 100.0 * (env_wall / bare_wall - 1.0),
+        "team_coverage": cov_env,
+        "agent_decisions_per_episode": decisions,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=8, help="vector steps per rate")
+    ap.add_argument("--predictors", nargs="+", default=["npe", "4cnet"])
+    ap.add_argument("--out", default="benchmarks/out/env_speed.json")
+    args = ap.parse_args()
+    results = {"reps": args.reps, "world": config("npe"), "methods": {}}
+    print(f"{'method':>8} {'par dec/s':>10} {'1 env':>7} {'2 async':>8} {'env s':>7} "
+          f"{'trial s':>8} {'overhead':>9} {'bare s':>7} {'vs bare':>8} {'coverage':>9}")
+    for pred in args.predictors:
+        r = measure(pred, args.reps, args.steps)
+        results["methods"][pred] = r
+        print(f"{pred:>8} {r['parallel_decisions_per_s']:>10.2f} "
+              f"{r['single_1env_decisions_per_s']:>7.2f} "
+              f"{r['single_2async_decisions_per_s']:>8.2f} {r['env_wall_s']:>7.2f} "
+              f"{r['trial_wall_s']:>8.2f} {r['overhead_pct']:>8.1f}% {r['bare_wall_s']:>7.2f} "
+              f"{r['overhead_vs_bare_pct']:>7.1f}% {r['team_coverage']:>8.2f}%",
+              flush=True)
+    out = Path(args.out)
+    write_json_atomic(out, results)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
