@@ -110,12 +110,11 @@ class DecisionPolicy(ExplorationPolicy):
         if self._proposal is None or self._belief is None:
             raise RuntimeError("DecisionPolicy.commit without a proposal; call propose first")
         belief, self._proposal = self._belief, None
+        self._done = choice is None  # no goal: done until a later cycle finds one
         if choice is None:
             self._clear_goal()
-            self._done = True
-            return None
-        self._done = False
-        self._set_goal(choice, belief)
+        else:
+            self._set_goal(choice, belief)
         return choice
 
     def plan(
