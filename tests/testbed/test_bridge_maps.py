@@ -378,3 +378,77 @@ def test_goal_poses_drive_the_robot_and_bad_ones_are_rejected(tmp_path: Path) ->
     recorded = [json.loads(m.data)["status"] for m in decoded["/robot0/goal_status"]]
     assert recorded == [s["status"] for s in statuses]
     assert len(decoded["/robot0/goal_pose"]) == 6  # the wrong type is not recorded
+
+
+def test_map_and_goal_types_byte_for_byte_against_an_independent_encoder() -> None:
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    def independent(ros_type: str, fields: dict) -> bytes:
+        return serialize_dynamic(ros_type, messages.msgdef(ros_type))[ros_type](fields)
+
+    stamp = {"sec": 12, "nanosec": 500_000_000}
+    head = {"stamp": stamp, "frame_id": "map"}
+    ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+    cells = np.array([[-1, 0, 100], [0, 100, -1]], np.int8)
+    occ = messages.occupancy_grid(12.5, "map", cells, 0.25, (-1.0, 2.0))
+    occ_fields = {
+        "header": head,
+        "info": {
+            "map_load_time": stamp,
+            "resolution": 0.25,
+            "width": 3,
+            "height": 2,
+            "origin": {"position": {"x": -1.0, "y": 2.0, "z": 0.0}, "orientation": ident},
+        },
+        "data": [-1, 0, 100, 0, 100, -1],
+    }
+    layer = np.array([[1.0, 2.0, 3.0], [4.0, np.nan, 6.0]], np.float32)
+    gm = messages.grid_map(12.5, "map", {"elevation": layer}, 0.25, (-1.0, 2.0))
+    gm_fields = {
+        "header": head,
+        "info": {
+            "resolution": 0.25,
+            "length_x": 0.75,
+            "length_y": 0.5,
+            "pose": {"position": {"x": -0.625, "y": 2.25, "z": 0.0}, "orientation": ident},
+        },
+        "layers": ["elevation"],
+        "basic_layers": [],
+        "data": [
+            {
+                "layout": {
+                    "dim": [
+                        {"label": "column_index", "size": 2, "stride": 6},
+                        {"label": "row_index", "size": 3, "stride": 3},
+                    ],
+                    "data_offset": 0,
+                },
+                # Index (i, j) runs along -x, -y from the corner of largest x and y.
+                "data": [6.0, float("nan"), 4.0, 3.0, 2.0, 1.0],
+            }
+        ],
+        "outer_start_index": 0,
+        "inner_start_index": 0,
+    }
+    pose = messages.pose_stamped(12.5, "map", 1.5, -2.0, math.pi / 2)
+    pose_fields = {
+        "header": head,
+        "pose": {
+            "position": {"x": 1.5, "y": -2.0, "z": 0.0},
+            "orientation": {
+                "x": 0.0,
+                "y": 0.0,
+                "z": math.sin(math.pi / 4),
+                "w": math.cos(math.pi / 4),
+            },
+        },
+    }
+    for msg, fields in ((occ, occ_fields), (gm, gm_fields), (pose, pose_fields)):
+        ours = messages.encode(msg)
+        assert ours == independent(msg.__msgtype__, fields), msg.__msgtype__
+        assert messages.encode(messages.decode(ours, msg.__msgtype__)) == ours
+    back = messages.grid_map_layers(messages.decode(messages.encode(gm), messages.GRID_MAP))
+    np.testing.assert_array_equal(back["elevation"], layer)
+    np.testing.assert_array_equal(messages.occupancy_cells(occ), cells)
+    for ros_type in messages.MAP_TYPES:  # our store's hashes equal an independent store's
+        assert messages.type_hash(ros_type) == STORE.hash_rihs01(ros_type)
