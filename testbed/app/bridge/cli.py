@@ -68,13 +68,11 @@ class RobotArgs:
     predictor: str | None = None
     """Override the served trial's predictor (a name as in `fourcnet run --predictor`)."""
     planner: str | None = None
-    """Override the served trial's planner (a name as in `fourcnet run --planner`); external:
-    map and predict, and drive to the goals of /robotK/goal_pose."""
+    """Override the served trial's planner (as `fourcnet run --planner`; external: goal_pose)."""
     plan_period: float | None = None
     """Override the served trial's planning period (s)."""
     map_rate: float = 1.0
-    """Maps per simulated second on /robotK/map, predicted_map, confidence and grid_map
-    (each only while subscribed); 0: none."""
+    """Maps per simulated second on /robotK/map, ... (each only while subscribed); 0: none."""
     summary: Path | None = None
     """Also write the summary JSON to this file."""
     verbose: Annotated[bool, tyro.conf.arg(aliases=("-v",))] = False
