@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from testbed.app.bridge import keys, messages
-from testbed.app.bridge.config import ServeConfig, StackConfig, register_external_planner
+from testbed.app.bridge.config import ServeConfig, StackConfig
 from testbed.app.bridge.robot import RobotStack
 from testbed.app.bridge.server import BridgeServer
 from testbed.app.bridge.transport import Context, NetConfig, Node
@@ -59,7 +59,6 @@ def _port() -> int:
 
 
 def _trial(planner: str, max_time: float) -> Any:
-    register_external_planner()  # as `fourcnet serve` and `fourcnet robot` do
     return trial_config(
         {
             "terrain": {"size": [6, 6], "obstacles": {"fraction": 0.05}},

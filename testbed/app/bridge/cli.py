@@ -135,11 +135,9 @@ def print_serve_summary(summary: dict[str, Any]) -> None:
 
 def main_serve(argv: list[str], prog: str = "fourcnet serve") -> int:
     """Run ``fourcnet serve``; return the exit code."""
-    from testbed.app.bridge.config import register_external_planner
     from testbed.app.bridge.server import BridgeServer
     from testbed.app.run_cli import parse_trial_args
 
-    register_external_planner()
     args, cfg = parse_trial_args(ServeArgs, argv, prog, ServeArgs.__doc__)
     _logging(args.verbose)
     serve, net = args.serve, args.net

@@ -76,14 +76,3 @@ class StackConfig:
         check_range(n, "map_rate", self.map_rate, 0.0, 100.0)
         check_range(n, "config_timeout", self.config_timeout, 0.0, 3600.0, lo_open=True)
         check_choice(n, "plan_mode", self.plan_mode, ("auto", "sync", "async"))
-
-
-def register_external_planner() -> None:
-    """Make the ``external`` planner (`planner.catalog.external`) known in this process
-    where the installed package's entry points do not list it."""
-    from planner.registry import PLANNERS
-
-    if "external" not in PLANNERS.names():
-        from planner.catalog import external
-
-        PLANNERS.register("external", external, "experimental", external.fourcnet_summary)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from testbed.app.bridge import keys, messages
-from testbed.app.bridge.config import StackConfig, register_external_planner
+from testbed.app.bridge.config import StackConfig
 from testbed.app.bridge.server import CONFIG_TOPIC, QOS_DEFAULT, SERVER_NODE, percentiles
 from testbed.app.bridge.transport import Context, NetConfig, Node, Received
 from testbed.core.config import ConfigError, from_dict, merge
@@ -260,7 +260,6 @@ class RobotStack:
                 "pass --connect"
             )
         assert self._config is not None
-        register_external_planner()
         data = merge(self._config["config"], self.overrides)
         self.cfg = cfg = from_dict(TrialConfig, data)
         if self.stack.robot_id >= cfg.robots:
