@@ -79,8 +79,10 @@ def bare_loop(env: ExploreEnv, seed: int) -> float:
 def vector_rate(predictor: str, num_envs: int, steps: int) -> float:
     """Return decisions/s of `num_envs` ExploreSingle-v0 envs (async when more than one)."""
     mode = "async" if num_envs > 1 else "sync"
+    # spawn: a forked worker of a process whose torch threads already ran can deadlock.
+    kwargs = {"vector_kwargs": {"context": "spawn"}} if num_envs > 1 else {}
     vec = gymnasium.make_vec(SINGLE_ID, num_envs=num_envs, vectorization_mode=mode,
-                             config=config(predictor))
+                             config=config(predictor), **kwargs)
     policy = UtilityPolicy()
     obs, _ = vec.reset(seed=list(range(num_envs)))
     t0 = time.perf_counter()

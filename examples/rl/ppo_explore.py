@@ -8,7 +8,8 @@ predictor; its teammate runs the ``paper`` planner. Each decision picks one of K
 goals (or keeps the held one). The policy scores each candidate row of the observation
 (`testbed.app.envs.explore.FEATURES`) with one shared MLP, plus the robot's energy and pose,
 and masks what ``action_mask`` forbids; the critic reads the mean of the row embeddings.
-Training episodes draw seeds from 1000 on; evaluation runs the held-out seeds 0..N-1 and
+Training episodes draw seeds from 1000 on; evaluation runs the first N held-out seeds from 0
+(seeds whose world cannot be built are skipped, in both) and
 compares the learned policy with the random, nearest-frontier and utility baselines
 (team coverage, mean +- std, Wilcoxon signed-rank test paired by seed). Training writes
 ``train_log.csv``, ``train_curve.png`` and the checkpoint ``ppo_explore.pt`` beside this file.
@@ -110,6 +111,20 @@ class Agent(nn.Module):
         return action, dist.log_prob(action), dist.entropy(), value
 
 
+def reset(env, seed: int) -> tuple[dict, int]:
+    """Reset `env` on the first seed from `seed` whose world can be built; return the
+    observation and the seed after it."""
+    from testbed.core.config import ConfigError
+
+    while True:
+        try:
+            obs, _ = env.reset(seed=seed)
+            return obs, seed + 1
+        except ConfigError as e:  # e.g. obstacles that do not fit this seed's world
+            print(f"seed {seed} skipped: {e}", flush=True)
+            seed += 1
+
+
 def to_torch(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
     keys = ("candidates", "energy", "pose", "action_mask")
     return {k: torch.as_tensor(np.asarray(obs[k]))[None] for k in keys}
@@ -127,12 +142,13 @@ def train(args: Args) -> None:
     agent = Agent(features)
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
     ckpt = args.out / "ppo_explore.pt"
-    done_decisions, episodes, elapsed = 0, 0, 0.0
+    done_decisions, episodes, elapsed, next_seed = 0, 0, 0.0, 1000
     if ckpt.exists():
         state = torch.load(ckpt)
         agent.load_state_dict(state["agent"])
         optimizer.load_state_dict(state["optimizer"])
         done_decisions, episodes, elapsed = state["decisions"], state["episodes"], state["wall"]
+        next_seed = state.get("next_seed", 1000 + episodes)
     log_path = args.out / "train_log.csv"
     new_log = not log_path.exists() or done_decisions == 0
     log = open(log_path, "w" if new_log else "a", newline="")
@@ -140,7 +156,7 @@ def train(args: Args) -> None:
     if new_log:
         writer.writerow(["decisions", "episodes", "wall_s", "episode_coverage", "mean_return",
                          "policy_loss", "value_loss", "entropy"])
-    obs, _ = env.reset(seed=1000 + episodes)
+    obs, next_seed = reset(env, next_seed)
     t0 = time.perf_counter() - elapsed
     ep_return, returns, coverages = 0.0, [], []
     while done_decisions < args.total_decisions:
@@ -159,7 +175,7 @@ def train(args: Args) -> None:
                 returns.append(ep_return)
                 coverages.append(info["team_coverage"])
                 ep_return = 0.0
-                obs, _ = env.reset(seed=1000 + episodes)
+                obs, next_seed = reset(env, next_seed)
         with torch.no_grad():
             next_value = agent.get_value(to_torch(obs))
         values = torch.cat(vals)
@@ -201,6 +217,7 @@ def train(args: Args) -> None:
         log.flush()
         torch.save({"agent": agent.state_dict(), "optimizer": optimizer.state_dict(),
                     "decisions": done_decisions, "episodes": episodes, "wall": wall,
+                    "next_seed": next_seed,
                     "args": {k: str(v) for k, v in vars(args).items()}}, ckpt)
         print(f"decisions {done_decisions} episodes {episodes} wall {wall:.0f}s "
               f"coverage(last 10) {np.mean(coverages[-10:]) if coverages else float('nan'):.2f}",
@@ -244,10 +261,14 @@ def evaluate(args: Args) -> None:
             logits = logits.masked_fill(to_torch(obs)["action_mask"] == 0, -1e9)
         return int(logits.argmax())
 
+    seeds, seed = [], 0
+    while len(seeds) < args.seeds:  # held-out seeds whose world can be built
+        seed = reset(env, seed)[1]
+        seeds.append(seed - 1)
     results: dict[str, list[float]] = {}
     for name in ("random", "nearest", "utility", "ppo"):
         cov = []
-        for seed in range(args.seeds):
+        for seed in seeds:
             policy = ppo if name == "ppo" else baseline(name, planning, seed)
             obs, _ = env.reset(seed=seed)
             done = False
@@ -257,7 +278,7 @@ def evaluate(args: Args) -> None:
             cov.append(env.unwrapped.summary["team_coverage"])
         results[name] = cov
         print(f"{name:>8}: {np.mean(cov):.2f} +- {np.std(cov):.2f} % team coverage", flush=True)
-    report = {"seeds": list(range(args.seeds)), "coverage": results, "summary": {}}
+    report = {"seeds": seeds, "coverage": results, "summary": {}}
     for name, cov in results.items():
         row = {"mean": float(np.mean(cov)), "std": float(np.std(cov))}
         if name != "ppo":

@@ -57,7 +57,7 @@ def test_single_env_passes_the_gymnasium_checker() -> None:
 
 def test_make_vec_runs_two_async_envs_through_an_autoreset() -> None:
     vec = gymnasium.make_vec(SINGLE_ID, num_envs=2, vectorization_mode="async",
-                             vector_kwargs={"context": "fork"},
+                             vector_kwargs={"context": "spawn"},
                              config=dict(SMALL, max_time=4.0))
     assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
     obs, _ = vec.reset(seed=[3, 4])
@@ -166,3 +166,21 @@ def test_a_config_the_env_cannot_build_is_a_config_error(kwargs, match) -> None:
         ExploreEnv(**kwargs)
     with pytest.raises(ConfigError, match="unknown env"):
         make("fourcnet/Explore-v9")
+
+
+def test_single_env_teammates_run_the_named_planner() -> None:
+    from planner.nearest import NearestFrontier
+    from planner.paper import PaperUtility
+    from testbed.app.envs.single import ExploreSingleEnv
+
+    env = ExploreSingleEnv(SMALL, teammates="nearest-frontier")
+    assert env.multi.possible_agents == ["robot_0"]
+    obs, _ = env.reset(seed=2)
+    planners = env.multi.trial.planners
+    assert isinstance(planners[0].utility.utility, PaperUtility)
+    assert isinstance(planners[1].utility, NearestFrontier)
+    done = False
+    while not done:
+        obs, _, term, trunc, info = env.step(UtilityPolicy()(obs))
+        done = term or trunc
+    assert info["summary"]["team_coverage"] == env.summary["team_coverage"] > 0
