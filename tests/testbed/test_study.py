@@ -177,12 +177,14 @@ def test_study_runs_resumes_and_writes_the_report(tmp_path):
         summary = json.loads((folder / r["trial"] / "summary.json").read_text())
         assert float(r["team_coverage"]) == pytest.approx(summary["team_coverage"], rel=1e-5)
         assert 0 < float(r["team_coverage"]) <= 100
+        assert int(r["exchanges"]) == sum(b["exchanges"] for b in summary["robots"])
 
     table = (folder / "table.md").read_text()
     assert "| world | size | budget | npe | oracle | inpaint |" in table
     cov = [float(r["team_coverage"]) for r in rows if r["predictor"] == "npe"]
     assert f"{np.mean(cov):.1f} ± {np.std(cov, ddof=1):.1f} (n=5)" in table
     assert "| all | 5 |" in table and "oracle vs npe" in table
+    assert "## Trajectory exchanges (per trial, summed over the robots)" in table
     assert "skipped: no trial of this study was recorded" in table
     for png in ("coverage_energy.png", "budget_bars.png"):
         assert (folder / png).stat().st_size > 5000

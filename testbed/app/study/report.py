@@ -33,8 +33,8 @@ def result_columns(run: StudyRun) -> list[str]:
     """Return results.csv's columns: the fixed axes, the other grid axes, the results."""
     extra = [a for a, _ in run.study.axes if a not in COLUMNS]
     return [
-        *COLUMNS, *extra, "status", *RESULTS, "robots_tipped", "robots_gave_up", "sim_time",
-        "wall_s", "trial", "error",
+        *COLUMNS, *extra, "status", *RESULTS, "robots_tipped", "robots_gave_up", "exchanges",
+        "sim_time", "wall_s", "trial", "error",
     ]
 
 
@@ -193,6 +193,17 @@ def table_markdown(run: StudyRun, notes: Sequence[str] = ()) -> str:
         if any(r.get(metric) is not None for r in run.rows):
             best = metric != "sweep_limit"  # the limit is the cell's, not the method's
             lines += [f"## {titles[metric]}", "", *_wide_table(run, metric, bold=best), ""]
+    if any(r.get("exchanges") is not None for r in run.rows):
+        lines += [
+            "## Trajectory exchanges (per trial, summed over the robots)",
+            "",
+            "How often a robot received a teammate's trajectory (within `sim.comms.range`, "
+            "kept at the CSP): with none, no CSP or trajectory-encoder effect can reach "
+            "coverage.",
+            "",
+            *_wide_table(run, "exchanges", bold=False),
+            "",
+        ]
     lines += _stats_lines(run)
     tipped = [r for r in run.rows if r.get("robots_tipped")]
     if tipped:

@@ -432,6 +432,8 @@ def row_of(
     row["sim_time"] = float(summary["sim_time"]) if ok and "sim_time" in summary else None
     for col, key in (("robots_tipped", "tipped_over"), ("robots_gave_up", "gave_up")):
         row[col] = sum(bool(r.get(key)) for r in summary.get("robots", [])) if ok else None
+    robots = summary.get("robots", []) if ok else []
+    row["exchanges"] = sum(int(r.get("exchanges", 0)) for r in robots) if ok else None
     row["wall_s"] = float(summary.get("wall_time", 0.0)) if ok else wall
     row["trial"] = spec.cell_id
     row["error"] = error
