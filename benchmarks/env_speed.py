@@ -5,20 +5,23 @@
 On the 15 x 15 m ``sparse`` world with 3 robots, medium budget, the ``paper`` planner and
 each of ``npe`` and ``4cnet``:
 
-- decisions/s of ``fourcnet/Explore-v0`` (3 agents, in-process), and of
-  ``fourcnet/ExploreSingle-v0`` as 1 env and as 2 async envs (``gymnasium.make_vec``,
-  1 agent each, teammates on the planner), every agent taking the utility baseline's action;
+- agent-decisions per CPU second of ``fourcnet/Explore-v0`` (3 agents, in-process), and per
+  wall second of ``fourcnet/ExploreSingle-v0`` as 1 env and as 2 async envs
+  (``gymnasium.make_vec``, 1 agent each, teammates on the planner), every agent taking the
+  utility baseline's action;
 - the overhead of the env driven by the utility policy (same seed, hence the same trial)
   over ``Trial.run`` of the same config without a recording, as ``fourcnet run --no-record``
-  runs it: the median wall time of `--reps` interleaved runs of each, world building
-  included in both; and over the trial's own steps without that log (``bare``), which is
-  the env's own cost (observations, the split planning cycle).
+  runs it, and over the trial's own steps without the metrics log that writes (``bare``):
+  this process's CPU time (all its threads; other load on the shared machine barely moves
+  it, unlike wall time), the least of `--reps` interleaved runs of each, world building
+  included.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import tempfile
 import time
 from pathlib import Path
@@ -42,29 +45,33 @@ def config(predictor: str) -> dict:
 
 
 def env_episode(env: ExploreEnv, policy: UtilityPolicy, seed: int) -> tuple[float, int, float]:
-    """Return (wall s including reset, agent-decisions, team coverage) of one episode."""
-    t0 = time.perf_counter()
+    """Return (CPU s including reset, agent-decisions, team coverage) of one episode."""
+    env.close()  # the last episode's world goes outside the timing, as a trial's does
+    gc.collect()
+    t0 = time.process_time()
     obs, _ = env.reset(seed=seed)
     decisions = 0
     while env.agents:
         decisions += len(env.agents)
         obs, *_ = env.step({a: policy(obs[a]) for a in env.agents})
-    return time.perf_counter() - t0, decisions, env.summary["team_coverage"]
+    return time.process_time() - t0, decisions, env.summary["team_coverage"]
 
 
 def trial_run(env: ExploreEnv, seed: int, folder: Path) -> tuple[float, float]:
-    """Return (wall s including construction, team coverage) of the same trial."""
+    """Return (CPU s including construction, team coverage) of the same trial."""
     cfg = dataclasses.replace(env.trial_config, seed=seed)
-    t0 = time.perf_counter()
+    gc.collect()
+    t0 = time.process_time()
     summary = Trial(cfg, folder).run(overwrite=True)
-    return time.perf_counter() - t0, summary["team_coverage"]
+    return time.process_time() - t0, summary["team_coverage"]
 
 
 def bare_loop(env: ExploreEnv, seed: int) -> float:
-    """Return the wall s of the trial's own steps (construction, plan, drive) without the
+    """Return the CPU s of the trial's own steps (construction, plan, drive) without the
     metrics log and run folder that `Trial.run` writes: the env's work minus its own."""
     cfg = dataclasses.replace(env.trial_config, seed=seed)
-    t0 = time.perf_counter()
+    gc.collect()
+    t0 = time.process_time()
     trial = Trial(cfg)
     tick = 0
     while tick < trial.max_ticks:
@@ -73,7 +80,7 @@ def bare_loop(env: ExploreEnv, seed: int) -> float:
             break
         tick = trial.drive(tick)
     trial.sim.close()
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def vector_rate(predictor: str, num_envs: int, steps: int) -> float:
@@ -99,28 +106,29 @@ def measure(predictor: str, reps: int, steps: int) -> dict[str, float]:
     env = ExploreEnv(config(predictor))
     policy = UtilityPolicy(env.trial_config.planning)
     env_episode(env, policy, SEED)  # warm caches (terrain, weights) for both sides
-    env_walls, trial_walls, bare_walls, decisions = [], [], [], 0
+    env_cpus, trial_cpus, bare_cpus, decisions = [], [], [], 0
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(reps):
             w, decisions, cov_env = env_episode(env, policy, SEED)
-            env_walls.append(w)
+            env_cpus.append(w)
             w, cov_trial = trial_run(env, SEED, Path(tmp))
-            trial_walls.append(w)
-            bare_walls.append(bare_loop(env, SEED))
+            trial_cpus.append(w)
+            bare_cpus.append(bare_loop(env, SEED))
             if cov_env != cov_trial:
                 raise SystemExit(f"{predictor}: env coverage {cov_env} != trial {cov_trial}")
     env.close()
-    env_wall, trial_wall = float(np.median(env_walls)), float(np.median(trial_walls))
-    bare_wall = float(np.median(bare_walls))
+    # The least of the reps: other load on the machine only ever adds time.
+    env_cpu, trial_cpu, bare_cpu = (float(np.min(w)) for w in (env_cpus, trial_cpus,
+                                                                   bare_cpus))
     return {
-        "parallel_decisions_per_s": decisions / env_wall,
+        "parallel_decisions_per_cpu_s": decisions / env_cpu,
         "single_1env_decisions_per_s": vector_rate(predictor, 1, steps),
         "single_2async_decisions_per_s": vector_rate(predictor, 2, steps),
-        "env_wall_s": env_wall,
-        "trial_wall_s": trial_wall,
-        "bare_wall_s": bare_wall,
-        "overhead_pct": 100.0 * (env_wall / trial_wall - 1.0),
-        "overhead_vs_bare_pct": 100.0 * (env_wall / bare_wall - 1.0),
+        "env_cpu_s": env_cpu,
+        "trial_cpu_s": trial_cpu,
+        "bare_cpu_s": bare_cpu,
+        "overhead_pct": 100.0 * (env_cpu / trial_cpu - 1.0),
+        "overhead_vs_bare_pct": 100.0 * (env_cpu / bare_cpu - 1.0),
         "team_coverage": cov_env,
         "agent_decisions_per_episode": decisions,
     }
@@ -134,15 +142,15 @@ def main() -> None:
     ap.add_argument("--out", default="benchmarks/out/env_speed.json")
     args = ap.parse_args()
     results = {"reps": args.reps, "world": config("npe"), "methods": {}}
-    print(f"{'method':>8} {'par dec/s':>10} {'1 env':>7} {'2 async':>8} {'env s':>7} "
-          f"{'trial s':>8} {'overhead':>9} {'bare s':>7} {'vs bare':>8} {'coverage':>9}")
+    print(f"{'method':>8} {'par dec/s':>10} {'1 env':>7} {'2 async':>8} {'env cpu':>7} "
+          f"{'trial':>8} {'overhead':>9} {'bare':>7} {'vs bare':>8} {'coverage':>9}")
     for pred in args.predictors:
         r = measure(pred, args.reps, args.steps)
         results["methods"][pred] = r
-        print(f"{pred:>8} {r['parallel_decisions_per_s']:>10.2f} "
+        print(f"{pred:>8} {r['parallel_decisions_per_cpu_s']:>10.2f} "
               f"{r['single_1env_decisions_per_s']:>7.2f} "
-              f"{r['single_2async_decisions_per_s']:>8.2f} {r['env_wall_s']:>7.2f} "
-              f"{r['trial_wall_s']:>8.2f} {r['overhead_pct']:>8.1f}% {r['bare_wall_s']:>7.2f} "
+              f"{r['single_2async_decisions_per_s']:>8.2f} {r['env_cpu_s']:>7.2f} "
+              f"{r['trial_cpu_s']:>8.2f} {r['overhead_pct']:>8.1f}% {r['bare_cpu_s']:>7.2f} "
               f"{r['overhead_vs_bare_pct']:>7.1f}% {r['team_coverage']:>8.2f}%",
               flush=True)
     out = Path(args.out)
