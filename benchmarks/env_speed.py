@@ -14,7 +14,8 @@ each of ``npe`` and ``4cnet``:
   runs it, and over the trial's own steps without the metrics log that writes (``bare``):
   this process's CPU time (all its threads; other load on the shared machine barely moves
   it, unlike wall time), the least of `--reps` interleaved runs of each, world building
-  included.
+  included; and ``steps``, the env's steps over ``Trial.run`` once the world is built
+  (world building varies by tenths of a second between builds of the same world).
 """
 
 from __future__ import annotations
@@ -44,26 +45,35 @@ def config(predictor: str) -> dict:
             "predictor": predictor, "planner": "paper", "seed": SEED}
 
 
-def env_episode(env: ExploreEnv, policy: UtilityPolicy, seed: int) -> tuple[float, int, float]:
-    """Return (CPU s including reset, agent-decisions, team coverage) of one episode."""
+def env_episode(
+    env: ExploreEnv, policy: UtilityPolicy, seed: int
+) -> tuple[float, float, int, float]:
+    """Return (CPU s including reset, CPU s of the steps, agent-decisions, team coverage) of
+    one episode."""
     env.close()  # the last episode's world goes outside the timing, as a trial's does
     gc.collect()
     t0 = time.process_time()
     obs, _ = env.reset(seed=seed)
+    t1 = time.process_time()
     decisions = 0
     while env.agents:
         decisions += len(env.agents)
         obs, *_ = env.step({a: policy(obs[a]) for a in env.agents})
-    return time.process_time() - t0, decisions, env.summary["team_coverage"]
+    t2 = time.process_time()
+    return t2 - t0, t2 - t1, decisions, env.summary["team_coverage"]
 
 
-def trial_run(env: ExploreEnv, seed: int, folder: Path) -> tuple[float, float]:
-    """Return (CPU s including construction, team coverage) of the same trial."""
+def trial_run(env: ExploreEnv, seed: int, folder: Path) -> tuple[float, float, float]:
+    """Return (CPU s including construction, CPU s of `Trial.run`, team coverage) of the same
+    trial."""
     cfg = dataclasses.replace(env.trial_config, seed=seed)
     gc.collect()
     t0 = time.process_time()
-    summary = Trial(cfg, folder).run(overwrite=True)
-    return time.process_time() - t0, summary["team_coverage"]
+    trial = Trial(cfg, folder)
+    t1 = time.process_time()
+    summary = trial.run(overwrite=True)
+    t2 = time.process_time()
+    return t2 - t0, t2 - t1, summary["team_coverage"]
 
 
 def bare_loop(env: ExploreEnv, seed: int) -> float:
@@ -106,13 +116,15 @@ def measure(predictor: str, reps: int, steps: int) -> dict[str, float]:
     env = ExploreEnv(config(predictor))
     policy = UtilityPolicy(env.trial_config.planning)
     env_episode(env, policy, SEED)  # warm caches (terrain, weights) for both sides
-    env_cpus, trial_cpus, bare_cpus, decisions = [], [], [], 0
+    env_cpus, trial_cpus, bare_cpus, env_steps, trial_steps, decisions = [], [], [], [], [], 0
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(reps):
-            w, decisions, cov_env = env_episode(env, policy, SEED)
+            w, stepping, decisions, cov_env = env_episode(env, policy, SEED)
             env_cpus.append(w)
-            w, cov_trial = trial_run(env, SEED, Path(tmp))
+            env_steps.append(stepping)
+            w, stepping, cov_trial = trial_run(env, SEED, Path(tmp))
             trial_cpus.append(w)
+            trial_steps.append(stepping)
             bare_cpus.append(bare_loop(env, SEED))
             if cov_env != cov_trial:
                 raise SystemExit(f"{predictor}: env coverage {cov_env} != trial {cov_trial}")
@@ -129,6 +141,9 @@ def measure(predictor: str, reps: int, steps: int) -> dict[str, float]:
         "bare_cpu_s": bare_cpu,
         "overhead_pct": 100.0 * (env_cpu / trial_cpu - 1.0),
         "overhead_vs_bare_pct": 100.0 * (env_cpu / bare_cpu - 1.0),
+        "env_steps_cpu_s": min(env_steps),
+        "trial_steps_cpu_s": min(trial_steps),
+        "overhead_steps_pct": 100.0 * (min(env_steps) / min(trial_steps) - 1.0),
         "team_coverage": cov_env,
         "agent_decisions_per_episode": decisions,
     }
@@ -139,11 +154,15 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--steps", type=int, default=8, help="vector steps per rate")
     ap.add_argument("--predictors", nargs="+", default=["npe", "4cnet"])
+    ap.add_argument("--threads", type=int, default=1, help="torch threads of this process")
     ap.add_argument("--out", default="benchmarks/out/env_speed.json")
     args = ap.parse_args()
-    results = {"reps": args.reps, "world": config("npe"), "methods": {}}
+    import torch
+
+    torch.set_num_threads(args.threads)
+    results = {"reps": args.reps, "threads": args.threads, "world": config("npe"), "methods": {}}
     print(f"{'method':>8} {'par dec/s':>10} {'1 env':>7} {'2 async':>8} {'env cpu':>7} "
-          f"{'trial':>8} {'overhead':>9} {'bare':>7} {'vs bare':>8} {'coverage':>9}")
+          f"{'trial':>8} {'overhead':>9} {'bare':>7} {'vs bare':>8} {'steps':>7} {'coverage':>9}")
     for pred in args.predictors:
         r = measure(pred, args.reps, args.steps)
         results["methods"][pred] = r
@@ -151,7 +170,8 @@ def main() -> None:
               f"{r['single_1env_decisions_per_s']:>7.2f} "
               f"{r['single_2async_decisions_per_s']:>8.2f} {r['env_cpu_s']:>7.2f} "
               f"{r['trial_cpu_s']:>8.2f} {r['overhead_pct']:>8.1f}% {r['bare_cpu_s']:>7.2f} "
-              f"{r['overhead_vs_bare_pct']:>7.1f}% {r['team_coverage']:>8.2f}%",
+              f"{r['overhead_vs_bare_pct']:>7.1f}% {r['overhead_steps_pct']:>6.1f}% "
+              f"{r['team_coverage']:>8.2f}%",
               flush=True)
     out = Path(args.out)
     write_json_atomic(out, results)
