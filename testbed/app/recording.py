@@ -25,6 +25,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import time
 import warnings
 from datetime import timedelta
 from pathlib import Path
@@ -509,28 +510,80 @@ class TrialRecorder:
             self._closed = True
         if not self._enabled:
             return
-        full = self.path is not None and _device_full(self.path.parent)
+        full = self._full()
         try:
             # Bounded: a sink that failed (a full disk) must not block the trial; on a disk
             # that is already full the file cannot be finished, so waiting is pointless.
-            self._rec.flush(timeout_sec=FULL_FLUSH_TIMEOUT_S if full else FLUSH_TIMEOUT_S)
+            # rerun's own timeout is not always kept while its writer is blocked on a full
+            # device, so the flush runs in a thread this one stops waiting for.
+            timeout = FULL_FLUSH_TIMEOUT_S if full else FLUSH_TIMEOUT_S
+            flushed = self._bounded(lambda: self._rec.flush(timeout_sec=timeout), timeout)
         except RuntimeError as err:  # rerun raises when a gRPC sink never connected
-            full = full or (self.path is not None and _device_full(self.path.parent))
-            if not full:
+            flushed = True
+            if not self._full():
                 where = f"; {self.path} is still written" if self.path is not None else ""
                 warnings.warn(
                     f"rerun viewer link of {self.recording_id!r} failed: {err}{where}",
                     RuntimeWarning,
                     stacklevel=2,
                 )
-        full = full or (self.path is not None and _device_full(self.path.parent))
-        if full:  # the file sink failed on a full disk: the recording is cut short
-            self._rec.disconnect()
+        if full or self._full():  # the file sink failed on a full disk: the file is cut short
+            self._abandon()
             raise OutputFull(
                 f"{self.path}: no space left on the device (ENOSPC); free some space or "
                 "pick another output folder (--out), then rerun"
             )
+        if not flushed:
+            warnings.warn(
+                f"rerun did not flush {self.recording_id!r} within {FLUSH_TIMEOUT_S:g} s; "
+                "the recording may be incomplete",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            self._abandon()
+            return
         self._rec.disconnect()
+
+    def _full(self) -> bool:
+        """Return True when the recording's file system has no free block left."""
+        return self.path is not None and _device_full(self.path.parent)
+
+    def _bounded(self, call, timeout: float) -> bool:
+        """Run ``call`` in a daemon thread; return True when it finished within ``timeout``
+        s, or False when it did not, or when the recording's file system has been full for
+        `FULL_FLUSH_TIMEOUT_S` while waiting. Its exception is raised here."""
+        done, failed = threading.Event(), []
+
+        def run() -> None:
+            try:
+                call()
+            except BaseException as err:  # handed to the waiting thread
+                failed.append(err)
+            finally:
+                done.set()
+
+        threading.Thread(target=run, name="rerun-wait", daemon=True).start()
+        start = time.monotonic()
+        full_since = None
+        while not done.wait(0.05):
+            now = time.monotonic()
+            if full_since is None and self._full():
+                full_since = now
+            if now - start > timeout or (
+                full_since is not None and now - full_since > FULL_FLUSH_TIMEOUT_S
+            ):
+                return False
+        if failed:
+            raise failed[0]
+        return True
+
+    def _abandon(self) -> None:
+        """Disconnect a recording whose sink is blocked (a full disk), waiting at most
+        `FULL_FLUSH_TIMEOUT_S`: rerun's writer can stay blocked on the full device, and then
+        disconnecting (and rerun's own flush at exit) would wait for it for ever. When it
+        does not return in time, rerun's exit-time flush is dropped so the process can end."""
+        if not self._bounded(self._rec.disconnect, FULL_FLUSH_TIMEOUT_S):
+            rr.unregister_shutdown()
 
     # -- time ------------------------------------------------------------------------------
 

@@ -24,8 +24,8 @@ class ViewArgs:
     port: int = DEFAULT_WEB_PORT
     """Web viewer HTTP port on 127.0.0.1 (1-65535; 0 = any free port, printed in the URL)."""
     grpc_port: int | None = None
-    """Port the web viewer streams the recording from (None = --port + 1; a free port when
-    --port is 0). Forward both over ssh to view a remote run (docs/viewer.md)."""
+    """Port the web viewer streams the recording from (None = the HTTP port + 1, or a free
+    port when that is 0). Forward both over ssh to view a remote run (docs/viewer.md)."""
 
 
 def main(argv: list[str], prog: str = "fourcnet view") -> int:
