@@ -15,11 +15,19 @@ per test.
 from __future__ import annotations
 
 import os
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+# A shell that starts a job in the background (`cmd &` in a script, nohup) makes it ignore
+# SIGINT, and Python then never installs its Ctrl-C handler; the signal tests send SIGINT to
+# in-process code and to subprocesses, so the suite restores it (exec'd children get the
+# default action back and install Python's own handler).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 _WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 if _WORKERS > 1:
