@@ -315,19 +315,11 @@ def main(
     ``extra`` adds commands a higher layer owns (``from-trials`` runs trials, so it lives in
     `testbed.app.trial_data`), as ``{name: (arguments class, run function, help line)}``.
     """
-    from testbed.core.cli import parse, usage_error
+    from testbed.core.cli import dispatch
 
     commands = {**COMMANDS, **(extra or {})}
-    if not argv or argv[0] in ("-h", "--help"):
-        print(usage(prog, commands))
-        if not argv:
-            usage_error(prog, f"give a command: {', '.join(commands)}")
-        return 0
-    if argv[0] not in commands:
-        usage_error(prog, f"invalid choice {argv[0]!r}; choose a command: {', '.join(commands)}")
-    cls, run, line = commands[argv[0]]
-    args = parse(cls, argv[1:], prog=f"{prog} {argv[0]}", description=line[0].upper() + line[1:])
-    return int(run(args))
+    return dispatch(argv, prog, commands, usage(prog, commands),
+                    describe=lambda cls, line: line[0].upper() + line[1:])
 
 
 if __name__ == "__main__":

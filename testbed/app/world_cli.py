@@ -17,7 +17,7 @@ from typing import Annotated
 
 import tyro
 
-from testbed.core.cli import parse, usage_error
+from testbed.core.cli import dispatch
 from testbed.world.survey import SurveyOptions, read_site, site_summary, write_site
 from testbed.world.survey.check import check_site
 
@@ -76,19 +76,9 @@ COMMANDS: dict[str, tuple[type, Callable, str]] = {
 
 def main(argv: list[str], prog: str = "fourcnet world") -> int:
     """Run ``fourcnet world COMMAND ...``; return the exit code."""
-    if not argv or argv[0] in ("-h", "--help"):
-        lines = [f"usage: {prog} COMMAND ...", "", "commands:"]
-        lines += [f"  {name:<8}  {line}" for name, (_c, _r, line) in COMMANDS.items()]
-        print("\n".join(lines))
-        if not argv:
-            usage_error(prog, f"give a command: {', '.join(COMMANDS)}")
-        return 0
-    if argv[0] not in COMMANDS:
-        usage_error(prog, f"invalid choice {argv[0]!r}; choose a command: {', '.join(COMMANDS)}")
-    cls, run, _line = COMMANDS[argv[0]]
-    args = parse(cls, argv[1:], prog=f"{prog} {argv[0]}", description=cls.__doc__)
-    return int(run(args))
-
+    lines = [f"usage: {prog} COMMAND ...", "", "commands:"]
+    lines += [f"  {name:<8}  {line}" for name, (_c, _r, line) in COMMANDS.items()]
+    return dispatch(argv, prog, COMMANDS, "\n".join(lines))
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))

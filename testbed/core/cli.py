@@ -364,3 +364,32 @@ def parse(
     with te.on_parse_error(lambda event: _on_error(cls, prog, event)):
         kwargs: dict[str, Any] = {} if default is None else {"default": default}
         return tyro.cli(cls, args=args, prog=prog, description=description, **kwargs)
+
+
+Subcommands = typing.Mapping[str, tuple[type, typing.Callable[[Any], int], str]]
+"""``{name: (arguments class, run function, help line)}`` of a command with subcommands."""
+
+
+def dispatch(
+    argv: Sequence[str],
+    prog: str,
+    commands: Subcommands,
+    help_text: str,
+    describe: typing.Callable[[type, str], str | None] = lambda cls, line: cls.__doc__,
+) -> int:
+    """Run ``prog COMMAND ...`` (``argv[0]`` names one of ``commands``); return its exit code.
+
+    No command or ``-h`` prints ``help_text`` (no command then exits 2 naming the commands);
+    an unknown command exits 2 naming the choices. The command's flags are parsed with
+    `parse`, its ``--help`` described by ``describe(arguments class, help line)``.
+    """
+    if not argv or argv[0] in ("-h", "--help"):
+        print(help_text)
+        if not argv:
+            usage_error(prog, f"give a command: {', '.join(commands)}")
+        return 0
+    if argv[0] not in commands:
+        usage_error(prog, f"invalid choice {argv[0]!r}; choose a command: {', '.join(commands)}")
+    cls, run, line = commands[argv[0]]
+    args = parse(cls, argv[1:], prog=f"{prog} {argv[0]}", description=describe(cls, line))
+    return int(run(args))

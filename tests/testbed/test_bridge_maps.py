@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import threading
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ from testbed.app.bridge.transport import Context, NetConfig, Node
 from testbed.app.worlds import trial_config
 from testbed.core.grid import inflate_obstacles
 from testbed.world.terrain import generate_terrain
+from tests.testbed.test_bridge_server import free_port
 
 GRID_MAP_MSGS = {
     "grid_map_msgs/msg/GridMapInfo": (
@@ -50,12 +50,6 @@ def _store() -> Any:
 
 
 STORE = _store()
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _trial(planner: str, max_time: float) -> Any:
@@ -97,7 +91,7 @@ class Bridge:
     """A server and one robot stack in threads, on a fresh port."""
 
     def __init__(self, planner: str, max_time: float, mcap: Path | None = None) -> None:
-        self.port = _port()
+        self.port = free_port()
         self.cfg = _trial(planner, max_time)
         self.server = BridgeServer(
             self.cfg,
@@ -198,7 +192,7 @@ def test_maps_reach_an_outside_subscriber_and_match_the_stacks_map() -> None:
 def test_a_late_subscriber_gets_the_latched_map_and_publishers_know_who_listens() -> None:
     import zenoh.ext as zext
 
-    port = _port()
+    port = free_port()
     ctx = Context(NetConfig(listen=(f"tcp/127.0.0.1:{port}",)))
     pub = Node(ctx, "/robot0", "fourcnet_e").publisher(
         "map", messages.OCCUPANCY, keys.QoS(durability="transient_local", depth=1)
