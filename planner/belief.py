@@ -17,7 +17,7 @@ import numpy as np
 from planner.config import PlannerConfig
 from testbed.core.grid import costs_from, disc_window, inflate_obstacles
 from testbed.core.grid import path_to as _path_to
-from testbed.core.maps import OBSTACLE_THRESHOLD, Z_MAX, GridMap, image_to_heights
+from testbed.core.maps import OBSTACLE_THRESHOLD, Z_MAX, GridMap, image_to_heights, npe_fill
 
 
 @dataclass(frozen=True)
@@ -129,8 +129,7 @@ class Belief:
         if not unsure.any():
             return self
         image = np.asarray(self.image, dtype=np.float32)
-        terrain = observed & (image <= OBSTACLE_THRESHOLD)
-        fill = float(image[terrain].mean()) if terrain.any() else 0.3
+        fill = npe_fill(image, observed)
         prob = self.obstacle_prob
         if prob is not None:
             prob = np.where(unsure, 0.0, prob).astype(np.asarray(prob).dtype)

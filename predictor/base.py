@@ -12,7 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from testbed.core.maps import OBSTACLE_THRESHOLD, GridMap
+from testbed.core.maps import OBSTACLE_THRESHOLD, GridMap, npe_fill
 
 
 @dataclass
@@ -78,9 +78,7 @@ class NonPredictive:
         observed, mask, _ = check_batch(observed, mask, trajectories)
         out = observed.copy()
         for b in range(len(out)):
-            terrain = mask[b] & (observed[b] <= OBSTACLE_THRESHOLD)
-            fill = float(observed[b][terrain].mean()) if terrain.any() else 0.3
-            out[b][~mask[b]] = fill
+            out[b][~mask[b]] = npe_fill(observed[b], mask[b])
         return Prediction(image=out, confidence=None)
 
 

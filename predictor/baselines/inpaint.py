@@ -13,8 +13,9 @@ import cv2
 import numpy as np
 
 from predictor.base import Prediction, check_batch
+from testbed.core.maps import NPE_EMPTY_FILL
 
-FREE_FILL = 0.3  # image value for a map with nothing observed: mid-height free terrain, as NPE
+FREE_FILL = NPE_EMPTY_FILL  # a map with nothing observed: mid-height free terrain, as NPE
 DEFAULT_RADIUS = 3.0  # cells, the neighbourhood each inpainted cell is estimated from
 
 _U16 = 65535.0  # uint16 full scale for Telea's integer path

@@ -130,3 +130,15 @@ def image_to_heights(
     heights = np.clip(image / TERRAIN_SCALE, 0.0, 1.0) * z_max
     heights = np.where(obstacles, z_max, heights).astype(np.float32)
     return heights, obstacles
+
+
+NPE_EMPTY_FILL = 0.3
+"""Image value NPE assumes for unobserved cells when nothing observed is terrain."""
+
+
+def npe_fill(image: np.ndarray, observed: np.ndarray) -> float:
+    """Return the image value NPE assumes for every unobserved cell of one map: the mean of
+    the observed terrain cells (flat free ground at the robot's typical height), or
+    `NPE_EMPTY_FILL` when no observed cell is terrain."""
+    terrain = np.asarray(observed, dtype=bool) & (image <= OBSTACLE_THRESHOLD)
+    return float(image[terrain].mean()) if terrain.any() else NPE_EMPTY_FILL
